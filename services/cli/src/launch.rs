@@ -1,0 +1,244 @@
+//! `balance launch`: writes the resolved config to a run folder, starts sensor-noise, every
+//! configured controller and the plant as child processes of this binary in one domain,
+//! supervises them, and prints the run summary when the plant ends.
+//!
+//! Stopping: Ctrl-C / SIGTERM is forwarded to every child; each ends its loop and drops its
+//! ports; after the children exit the launcher removes whatever the domain left behind, so
+//! no shared-memory file outlives the graph. A child that dies is reported with its status.
+
+use std::path::PathBuf;
+use std::process::{Child, ExitCode, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use balance_ipc::{clean, signal};
+use balance_types::Domain;
+use clap::Args;
+use serde_json::{json, Value};
+
+use crate::Overrides;
+
+/// How long children get to finish on their own after the plant ended, or after a stop
+/// request was forwarded, before they are sent SIGTERM, and then SIGKILL.
+const GRACE: Duration = Duration::from_secs(3);
+
+#[derive(Args, Debug)]
+pub struct LaunchArgs {
+    #[command(flatten)]
+    pub overrides: Overrides,
+    /// Domain of the graph; a fresh unique one if absent (printed at start).
+    #[arg(long)]
+    pub domain: Option<Domain>,
+    /// Also write the summary JSON to this file.
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    /// Record every tick's true state to this CSV file.
+    #[arg(long)]
+    pub trajectory: Option<PathBuf>,
+    /// No status line once a second.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+struct Proc {
+    role: &'static str,
+    name: String,
+    child: Child,
+    status: Option<ExitStatus>,
+    signalled: u8,
+}
+
+fn describe(status: &ExitStatus) -> Value {
+    use std::os::unix::process::ExitStatusExt;
+    json!({ "code": status.code(), "signal": status.signal() })
+}
+
+fn send_signal(p: &Proc, sig: libc::c_int) {
+    // SAFETY: kill with a child's pid; the child is not yet reaped (status is None), so the
+    // pid cannot have been reused.
+    unsafe { libc::kill(p.child.id() as libc::pid_t, sig) };
+}
+
+pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
+    signal::install();
+    let config = args.overrides.load()?;
+    let domain = args.domain.clone().unwrap_or_else(Domain::fresh);
+    let run_dir = std::env::temp_dir().join(format!("balance-{domain}"));
+    std::fs::create_dir_all(&run_dir)
+        .with_context(|| format!("cannot create {}", run_dir.display()))?;
+    let config_path = run_dir.join("config.toml");
+    std::fs::write(&config_path, config.to_toml())
+        .with_context(|| format!("cannot write {}", config_path.display()))?;
+    let summary_path = run_dir.join("plant-summary.json");
+    let _ = std::fs::remove_file(&summary_path);
+    eprintln!(
+        "balance: domain {domain} · {} · {} Hz · {} · active {}",
+        config.run.mode,
+        config.run.rate_hz,
+        config
+            .run
+            .duration_s
+            .map(|d| format!("{d} s"))
+            .unwrap_or_else(|| "until Ctrl-C".into()),
+        config.plant.active_controller
+    );
+
+    let exe = std::env::current_exe().context("cannot find the balance binary")?;
+    let spawn = |role: &'static str, name: String, extra: Vec<String>| -> Result<Proc> {
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.arg(role)
+            .arg("--domain")
+            .arg(domain.as_str())
+            .arg("--config")
+            .arg(&config_path)
+            .args(extra)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null());
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("cannot start {role}"))?;
+        Ok(Proc {
+            role,
+            name,
+            child,
+            status: None,
+            signalled: 0,
+        })
+    };
+
+    let mut procs = Vec::new();
+    let started = (|| -> Result<()> {
+        procs.push(spawn("sensor-noise", "sensor-noise".into(), vec![])?);
+        for c in &config.controllers {
+            procs.push(spawn(
+                "controller",
+                c.name.as_str().into(),
+                vec!["--name".into(), c.name.as_str().into()],
+            )?);
+        }
+        let mut extra = vec!["--summary-out".into(), summary_path.display().to_string()];
+        if let Some(t) = &args.trajectory {
+            extra.push("--trajectory".into());
+            extra.push(t.display().to_string());
+        }
+        if !args.quiet {
+            extra.push("--progress".into());
+        }
+        procs.push(spawn("plant", "plant".into(), extra)?);
+        Ok(())
+    })();
+    if let Err(e) = started {
+        signal::request_stop();
+        supervise(&mut procs);
+        clean::clean_domain(&domain)?;
+        return Err(e);
+    }
+    for p in &procs {
+        eprintln!(
+            "balance: started {} {} (pid {})",
+            p.role,
+            p.name,
+            p.child.id()
+        );
+    }
+
+    supervise(&mut procs);
+    let removed = clean::clean_domain(&domain)?;
+    let leftovers = clean::leftover_files(&domain);
+    if !leftovers.is_empty() {
+        eprintln!("balance: {} file(s) of domain {domain} could not be removed; run `balance clean --domain {domain}`", leftovers.len());
+    }
+
+    let plant_ok = procs
+        .iter()
+        .any(|p| p.role == "plant" && p.status.map(|s| s.success()).unwrap_or(false));
+    let plant_summary: Option<Value> = std::fs::read_to_string(&summary_path)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let processes: Vec<Value> = procs
+        .iter()
+        .map(|p| {
+            json!({
+                "role": p.role,
+                "name": p.name,
+                "pid": p.child.id(),
+                "exit": p.status.as_ref().map(describe),
+            })
+        })
+        .collect();
+    let _ = std::fs::remove_dir_all(&run_dir);
+    let Some(Value::Object(mut summary)) = plant_summary else {
+        anyhow::bail!(
+            "the plant ended without a summary (see its error above); processes: {}",
+            Value::Array(processes)
+        );
+    };
+    summary.insert("domain".into(), json!(domain.as_str()));
+    summary.insert("processes".into(), Value::Array(processes));
+    summary.insert("cleaned_files".into(), json!(removed.len()));
+    let line = Value::Object(summary).to_string();
+    println!("{line}");
+    if let Some(path) = &args.summary {
+        std::fs::write(path, format!("{line}\n"))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(if plant_ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// Waits for every child; reports each exit. When the plant has ended or a stop was
+/// requested, the others get `GRACE` to finish, then SIGTERM, then SIGKILL.
+fn supervise(procs: &mut [Proc]) {
+    let mut wind_down: Option<Instant> = None;
+    let mut forwarded = false;
+    loop {
+        for p in procs.iter_mut().filter(|p| p.status.is_none()) {
+            if let Ok(Some(status)) = p.child.try_wait() {
+                if !status.success() {
+                    eprintln!(
+                        "balance: {} {} (pid {}) exited with {status}",
+                        p.role,
+                        p.name,
+                        p.child.id()
+                    );
+                }
+                p.status = Some(status);
+                if p.role == "plant" && wind_down.is_none() {
+                    wind_down = Some(Instant::now());
+                }
+            }
+        }
+        if procs.iter().all(|p| p.status.is_some()) {
+            return;
+        }
+        if signal::stop_requested() && !forwarded {
+            forwarded = true;
+            for p in procs.iter().filter(|p| p.status.is_none()) {
+                send_signal(p, libc::SIGTERM);
+            }
+            wind_down.get_or_insert_with(Instant::now);
+        }
+        if let Some(since) = wind_down {
+            let waited = since.elapsed();
+            for p in procs.iter_mut().filter(|p| p.status.is_none()) {
+                if waited >= GRACE && p.signalled == 0 {
+                    send_signal(p, libc::SIGTERM);
+                    p.signalled = 1;
+                } else if waited >= 2 * GRACE && p.signalled == 1 {
+                    eprintln!(
+                        "balance: {} {} (pid {}) ignored SIGTERM; killing it",
+                        p.role,
+                        p.name,
+                        p.child.id()
+                    );
+                    send_signal(p, libc::SIGKILL);
+                    p.signalled = 2;
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}

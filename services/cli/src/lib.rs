@@ -1,0 +1,173 @@
+//! The command line: argument parsing, config loading with overrides, the launcher, and the
+//! thin entry points of each role. This crate is a leaf: nothing depends on it.
+
+pub mod launch;
+pub mod roles;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use balance_types::config::{Mode, ParamValue, WaitStrategy};
+use balance_types::{Config, ControllerName, Domain};
+use clap::{Args, Parser, Subcommand};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "balance",
+    version,
+    about = "A multi-process control-loop bench for a two-wheeled self-balancing robot"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Start plant, sensor-noise and the configured controllers as separate processes in a
+    /// fresh domain and supervise them; prints a JSON summary line at the end.
+    Launch(launch::LaunchArgs),
+    /// Run the plant (the process that integrates the dynamics).
+    Plant(roles::PlantArgs),
+    /// Run the sensor-noise process.
+    SensorNoise(roles::SensorArgs),
+    /// Run one controller; joins a running graph.
+    Controller(roles::ControllerArgs),
+    /// Print or check configurations.
+    #[command(subcommand)]
+    Config(ConfigCommand),
+    /// List the nodes and leftover files of a domain.
+    Doctor(DomainArgs),
+    /// Remove what dead processes of a domain left behind (records and shared memory).
+    Clean(DomainArgs),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ConfigCommand {
+    /// Print the embedded default configuration.
+    Default,
+    /// Check a configuration file (including every controller's parameters).
+    Check { path: PathBuf },
+}
+
+#[derive(Args, Debug)]
+pub struct DomainArgs {
+    #[arg(long)]
+    pub domain: Domain,
+}
+
+/// Options that override the config file; shared by `launch` and the role subcommands.
+#[derive(Args, Debug, Default, Clone)]
+pub struct Overrides {
+    /// Configuration file (TOML); the embedded default if absent.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Timing mode: lockstep or realtime.
+    #[arg(long)]
+    pub mode: Option<Mode>,
+    /// Loop rate [Hz].
+    #[arg(long)]
+    pub rate_hz: Option<f64>,
+    /// Simulated duration [s]; 0 means run until stopped.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// The active controller (must be configured).
+    #[arg(long)]
+    pub controller: Option<ControllerName>,
+    /// Noise seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Initial pitch [rad].
+    #[arg(long)]
+    pub initial_pitch: Option<f64>,
+    /// Wait strategy of every process: event, hybrid or spin.
+    #[arg(long)]
+    pub wait: Option<WaitStrategy>,
+}
+
+impl Overrides {
+    /// Loads the config file (or the default), applies the overrides and validates all of it,
+    /// controllers' parameters included.
+    pub fn load(&self) -> Result<Config> {
+        let mut config = match &self.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("cannot read config {}", path.display()))?;
+                Config::from_toml(&text)
+                    .with_context(|| format!("invalid config {}", path.display()))?
+            }
+            None => Config::default_config(),
+        };
+        if let Some(mode) = self.mode {
+            config.run.mode = mode;
+        }
+        if let Some(rate) = self.rate_hz {
+            config.run.rate_hz = rate;
+        }
+        if let Some(d) = self.duration {
+            config.run.duration_s = if d == 0.0 { None } else { Some(d) };
+        }
+        if let Some(c) = self.controller {
+            config.plant.active_controller = c;
+        }
+        if let Some(seed) = self.seed {
+            config.run.seed = seed;
+        }
+        if let Some(p) = self.initial_pitch {
+            config.plant.initial.pitch_rad = p;
+        }
+        if let Some(w) = self.wait {
+            config.run.wait.strategy = w;
+            config.plant.wait = None;
+            config.sensor.wait = None;
+            for c in &mut config.controllers {
+                c.wait = None;
+            }
+        }
+        config.validate().context("invalid option")?;
+        check_controllers(&config)?;
+        Ok(config)
+    }
+}
+
+/// Builds every configured controller once, so that a bad parameter stops the launch before
+/// any process starts.
+pub fn check_controllers(config: &Config) -> Result<()> {
+    for entry in &config.controllers {
+        balance_controller::build(entry, config)?;
+    }
+    Ok(())
+}
+
+/// Parses `key=value`.
+pub fn parse_param(text: &str) -> Result<(String, ParamValue)> {
+    match text.split_once('=') {
+        Some((k, v)) if !k.is_empty() => Ok((k.to_owned(), ParamValue::parse(v))),
+        _ => bail!("parameter {text:?} is not key=value; write e.g. kp=50"),
+    }
+}
+
+pub fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Launch(args) => launch::launch(args),
+        Command::Plant(args) => roles::plant(args),
+        Command::SensorNoise(args) => roles::sensor(args),
+        Command::Controller(args) => roles::controller(args),
+        Command::Config(ConfigCommand::Default) => {
+            print!("{}", balance_types::config::DEFAULT_TOML);
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Config(ConfigCommand::Check { path }) => {
+            Overrides {
+                config: Some(path.clone()),
+                ..Overrides::default()
+            }
+            .load()?;
+            println!("{}: ok", path.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Doctor(args) => roles::doctor(&args.domain),
+        Command::Clean(args) => roles::clean(&args.domain),
+    }
+}

@@ -1,0 +1,17 @@
+//! `balance`: the one binary of the bench. `balance launch` starts and supervises a process
+//! graph; every role is also a subcommand so a user can start one by hand.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let cli = balance_cli::Cli::parse();
+    match balance_cli::run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

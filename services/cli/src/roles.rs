@@ -1,0 +1,152 @@
+//! Entry points of the roles (`balance plant`, `balance sensor-noise`, `balance controller`)
+//! and of the domain tools (`doctor`, `clean`). Each is a thin wrapper around its crate.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Result};
+use balance_ipc::{clean, signal};
+use balance_types::config::ControllerConfig;
+use balance_types::{ControllerName, Domain};
+use clap::Args;
+
+use crate::{parse_param, Overrides};
+
+#[derive(Args, Debug)]
+pub struct PlantArgs {
+    #[arg(long)]
+    pub domain: Domain,
+    #[command(flatten)]
+    pub overrides: Overrides,
+    /// Write every tick's true state here as CSV at the end.
+    #[arg(long)]
+    pub trajectory: Option<PathBuf>,
+    /// Write the summary JSON here instead of printing it.
+    #[arg(long)]
+    pub summary_out: Option<PathBuf>,
+    /// Print a status line about once a second.
+    #[arg(long)]
+    pub progress: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct SensorArgs {
+    #[arg(long)]
+    pub domain: Domain,
+    #[command(flatten)]
+    pub overrides: Overrides,
+}
+
+#[derive(Args, Debug)]
+pub struct ControllerArgs {
+    #[arg(long)]
+    pub domain: Domain,
+    /// The controller's name (its identity in commands and status).
+    #[arg(long)]
+    pub name: ControllerName,
+    /// Algorithm; if absent, the config's entry of that name is used.
+    #[arg(long)]
+    pub algo: Option<String>,
+    /// A preset of the algorithm (e.g. paper-50 for pid).
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// A parameter, key=value (repeatable), applied after the preset.
+    #[arg(long = "param", value_parser = parse_param)]
+    pub params: Vec<(String, balance_types::config::ParamValue)>,
+    #[command(flatten)]
+    pub overrides: Overrides,
+}
+
+pub fn plant(args: PlantArgs) -> Result<ExitCode> {
+    signal::install();
+    let config = args.overrides.load()?;
+    let opts = balance_plant::PlantOptions {
+        trajectory: args.trajectory,
+        summary: args.summary_out.clone(),
+        progress: args.progress,
+    };
+    let summary = balance_plant::run(&config, &args.domain, &opts)?;
+    if args.summary_out.is_none() {
+        println!("{}", serde_json::to_string(&summary)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn sensor(args: SensorArgs) -> Result<ExitCode> {
+    signal::install();
+    let config = args.overrides.load()?;
+    let sensor = balance_sensor_noise::Sensor::new(config.sensor, config.run.seed);
+    balance_sensor_noise::run(&args.domain, sensor, config.sensor_wait())?;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn controller(args: ControllerArgs) -> Result<ExitCode> {
+    signal::install();
+    let config = args.overrides.load()?;
+    let mut entry = match (config.controller(&args.name), &args.algo) {
+        (Some(entry), None) => entry.clone(),
+        (_, Some(algo)) => ControllerConfig {
+            name: args.name,
+            algo: algo.clone(),
+            preset: None,
+            params: Default::default(),
+            restart: Default::default(),
+            wait: None,
+        },
+        (None, None) => {
+            let names: Vec<&str> = config.controllers.iter().map(|c| c.name.as_str()).collect();
+            bail!(
+                "controller {:?} is not in the config (configured: {}); give --algo to start a new one, e.g. --algo pid",
+                args.name.as_str(),
+                names.join(", ")
+            );
+        }
+    };
+    if args.preset.is_some() {
+        entry.preset = args.preset;
+    }
+    entry.params.extend(args.params);
+    let controller = balance_controller::build(&entry, &config)?;
+    let wait = entry.wait.unwrap_or(config.run.wait);
+    balance_controller::node::run(&args.domain, args.name, controller, wait)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn doctor(domain: &Domain) -> Result<ExitCode> {
+    let nodes = clean::list_nodes(domain)?;
+    println!("domain {domain}: {} node(s)", nodes.len());
+    for n in &nodes {
+        println!(
+            "  {:<24} pid {:<8} {}",
+            n.name,
+            n.pid,
+            if n.alive { "alive" } else { "dead" }
+        );
+    }
+    let files = clean::leftover_files(domain);
+    println!(
+        "{} file(s) with prefix {}",
+        files.len(),
+        domain.file_prefix()
+    );
+    for f in &files {
+        println!("  {}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn clean(domain: &Domain) -> Result<ExitCode> {
+    let removed = clean::clean_domain(domain)?;
+    let alive = clean::list_nodes(domain)?
+        .into_iter()
+        .filter(|n| n.alive)
+        .count();
+    if alive > 0 {
+        println!(
+            "domain {domain} still has {alive} live node(s); removed the dead ones' records only"
+        );
+    } else {
+        println!("domain {domain}: removed {} file(s)", removed.len());
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,307 @@
+//! Ports of a process graph: a [`Graph`] is this process's iceoryx2 node in a domain; a
+//! [`Publisher`] sends a value and wakes the other side; a [`Subscriber`] receives values
+//! and can wait for them with a [`Waiter`].
+
+use std::fmt::Debug;
+use std::time::Duration;
+
+use balance_types::config::{WaitConfig, WaitStrategy};
+use balance_types::services;
+use balance_types::Domain;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+
+use crate::signal;
+use crate::time::now_nanos;
+
+/// Longest single blocking wait, so that a termination request is seen promptly.
+const MAX_BLOCK: Duration = Duration::from_millis(20);
+
+/// An iceoryx2 failure, with what we were doing when it happened.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error("{context}: {detail}")]
+    Iceoryx { context: String, detail: String },
+}
+
+fn err(context: impl Into<String>) -> impl FnOnce(&dyn Debug) -> IpcError {
+    let context = context.into();
+    move |e| IpcError::Iceoryx {
+        context,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// The iceoryx2 configuration of a domain: its own file prefix, so that its shared memory,
+/// sockets and node records never mix with another domain's.
+pub fn domain_config(domain: &Domain) -> Result<iceoryx2::config::Config, IpcError> {
+    let mut config = iceoryx2::config::Config::default();
+    config.global.prefix = FileName::new(domain.file_prefix().as_bytes())
+        .map_err(|e| err(format!("domain {domain} gives an invalid file prefix"))(&e))?;
+    Ok(config)
+}
+
+/// This process's membership in a domain's graph.
+pub struct Graph {
+    node: Node<ipc::Service>,
+    domain: Domain,
+}
+
+impl Graph {
+    /// Joins `domain` as a node named `role` (shown by `balance status` and node listings).
+    pub fn join(domain: &Domain, role: &str) -> Result<Self, IpcError> {
+        let config = domain_config(domain)?;
+        let name = NodeName::new(role).map_err(|e| err(format!("node name {role:?}"))(&e))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| err(format!("cannot join domain {domain}"))(&e))?;
+        Ok(Self {
+            node,
+            domain: domain.clone(),
+        })
+    }
+
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    fn data_service<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        IpcError,
+    > {
+        let service_name =
+            ServiceName::new(name).map_err(|e| err(format!("service name {name:?}"))(&e))?;
+        self.node
+            .service_builder(&service_name)
+            .publish_subscribe::<T>()
+            .max_publishers(services::MAX_CONTROLLERS + 2)
+            .max_subscribers(services::MAX_SUBSCRIBERS)
+            .max_nodes(services::MAX_SUBSCRIBERS + services::MAX_CONTROLLERS)
+            .subscriber_max_buffer_size(services::SUBSCRIBER_BUFFER)
+            .subscriber_max_borrowed_samples(4)
+            .history_size(1)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| {
+                err(format!(
+                    "cannot open service {name:?} in domain {}",
+                    self.domain
+                ))(&e)
+            })
+    }
+
+    fn event_service(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+        let service_name =
+            ServiceName::new(name).map_err(|e| err(format!("service name {name:?}"))(&e))?;
+        self.node
+            .service_builder(&service_name)
+            .event()
+            .max_notifiers(services::MAX_SUBSCRIBERS + services::MAX_CONTROLLERS)
+            .max_listeners(services::MAX_SUBSCRIBERS)
+            .max_nodes(services::MAX_SUBSCRIBERS + services::MAX_CONTROLLERS)
+            .open_or_create()
+            .map_err(|e| {
+                err(format!(
+                    "cannot open event service {name:?} in domain {}",
+                    self.domain
+                ))(&e)
+            })
+    }
+
+    /// A publisher on data service `name` that wakes listeners of event service `ready`.
+    pub fn publisher<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        name: &str,
+        ready: &str,
+    ) -> Result<Publisher<T>, IpcError> {
+        let publisher = self
+            .data_service::<T>(name)?
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| err(format!("cannot publish on {name:?}"))(&e))?;
+        let notifier = self
+            .event_service(ready)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| err(format!("cannot notify on {ready:?}"))(&e))?;
+        Ok(Publisher {
+            publisher,
+            notifier,
+        })
+    }
+
+    /// A subscriber on data service `name`; `ready` is the event service its publisher
+    /// notifies, used to block when waiting. Without `ready` the subscriber only polls.
+    pub fn subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        name: &str,
+        ready: Option<&str>,
+    ) -> Result<Subscriber<T>, IpcError> {
+        let subscriber = self
+            .data_service::<T>(name)?
+            .subscriber_builder()
+            .buffer_size(services::SUBSCRIBER_BUFFER)
+            .create()
+            .map_err(|e| err(format!("cannot subscribe to {name:?}"))(&e))?;
+        let listener = match ready {
+            Some(ready) => Some(
+                self.event_service(ready)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| err(format!("cannot listen on {ready:?}"))(&e))?,
+            ),
+            None => None,
+        };
+        Ok(Subscriber {
+            subscriber,
+            listener,
+        })
+    }
+}
+
+/// Sends values of `T` and wakes whoever waits for them.
+pub struct Publisher<T: Debug + ZeroCopySend + Copy + 'static> {
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
+    /// Publishes `value` (copied into a loaned shared-memory sample) and notifies.
+    pub fn send(&self, value: T) -> Result<(), IpcError> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err("cannot loan a sample")(&e))?;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(|e| err("cannot send a sample")(&e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| err("cannot notify")(&e))?;
+        Ok(())
+    }
+}
+
+/// Receives values of `T`.
+pub struct Subscriber<T: Debug + ZeroCopySend + Copy + 'static> {
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    listener: Option<Listener<ipc::Service>>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
+    /// The next value, if one is waiting (copied out of shared memory).
+    #[inline]
+    pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(err("cannot receive")(&e)),
+        }
+    }
+
+    /// Discards pending wake-ups; see [`Waiter::wait`] for why this comes before a poll.
+    fn drain_wakeups(&self) {
+        if let Some(listener) = &self.listener {
+            let _ = listener.try_wait(|_| {});
+        }
+    }
+
+    /// Blocks until a wake-up arrives or `timeout` passes.
+    fn block(&self, timeout: Duration) {
+        match &self.listener {
+            Some(listener) => {
+                let _ = listener.timed_wait(|_| {}, timeout);
+            }
+            None => std::thread::sleep(timeout.min(Duration::from_micros(200))),
+        }
+    }
+}
+
+/// Outcome of a wait.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake<R> {
+    /// `poll` produced a value.
+    Ready(R),
+    /// The deadline passed first.
+    Timeout,
+    /// A termination request arrived.
+    Stop,
+}
+
+/// Waits for input with one of the strategies DESIGN.md measured: `event` blocks at once,
+/// `hybrid` polls with `yield_now` for up to `spin_us` and then blocks, `spin` never blocks.
+#[derive(Debug, Clone, Copy)]
+pub struct Waiter {
+    strategy: WaitStrategy,
+    spin_nanos: u64,
+}
+
+impl Waiter {
+    pub fn new(config: WaitConfig) -> Self {
+        Self {
+            strategy: config.strategy,
+            spin_nanos: config.spin_us as u64 * 1_000,
+        }
+    }
+
+    /// Calls `poll` until it returns a value, the monotonic clock reaches `deadline_nanos`,
+    /// or a termination request arrives. `sub` is the subscriber whose wake-ups end a block.
+    ///
+    /// Before every block the pending wake-ups are drained *and then* `poll` runs once more:
+    /// a sample that arrived before the drain is found by that poll, one that arrives after it
+    /// brings a fresh wake-up, so no sample waits for the timeout.
+    pub fn wait<T, R>(
+        &self,
+        sub: &Subscriber<T>,
+        deadline_nanos: u64,
+        mut poll: impl FnMut() -> Option<R>,
+    ) -> Wake<R>
+    where
+        T: Debug + ZeroCopySend + Copy + 'static,
+    {
+        let start = now_nanos();
+        let spin_until = match self.strategy {
+            WaitStrategy::Event => start,
+            WaitStrategy::Hybrid => start.saturating_add(self.spin_nanos),
+            WaitStrategy::Spin => u64::MAX,
+        };
+        loop {
+            if let Some(r) = poll() {
+                return Wake::Ready(r);
+            }
+            let now = now_nanos();
+            if now >= deadline_nanos {
+                return Wake::Timeout;
+            }
+            if signal::stop_requested() {
+                return Wake::Stop;
+            }
+            if now < spin_until {
+                std::thread::yield_now();
+                continue;
+            }
+            sub.drain_wakeups();
+            if let Some(r) = poll() {
+                return Wake::Ready(r);
+            }
+            let left = Duration::from_nanos(deadline_nanos - now).min(MAX_BLOCK);
+            sub.block(left);
+        }
+    }
+}
