@@ -45,7 +45,33 @@ struct Proc {
     name: String,
     child: Child,
     status: Option<ExitStatus>,
+    /// CPU time the process used (user + system) [s], from `wait4`'s resource usage.
+    cpu_s: f64,
     signalled: u8,
+}
+
+/// Reaps `p` if it has exited, recording its status and CPU time. `std`'s `try_wait` does
+/// not report resource usage, hence `wait4`.
+fn reap(p: &mut Proc) -> bool {
+    use std::os::unix::process::ExitStatusExt;
+    let mut status = 0;
+    // SAFETY: rusage is plain data; wait4 writes it and the status for our own child.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let pid = unsafe {
+        libc::wait4(
+            p.child.id() as libc::pid_t,
+            &mut status,
+            libc::WNOHANG,
+            &mut usage,
+        )
+    };
+    if pid <= 0 {
+        return false;
+    }
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    p.cpu_s = secs(usage.ru_utime) + secs(usage.ru_stime);
+    p.status = Some(ExitStatus::from_raw(status));
+    true
 }
 
 fn describe(status: &ExitStatus) -> Value {
@@ -102,6 +128,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
             name,
             child,
             status: None,
+            cpu_s: 0.0,
             signalled: 0,
         })
     };
@@ -163,6 +190,8 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
                 "name": p.name,
                 "pid": p.child.id(),
                 "exit": p.status.as_ref().map(describe),
+                "cpu_s": p.cpu_s,
+                "cpu_s": p.cpu_s,
             })
         })
         .collect();
@@ -196,8 +225,8 @@ fn supervise(procs: &mut [Proc]) {
     let mut forwarded = false;
     loop {
         for p in procs.iter_mut().filter(|p| p.status.is_none()) {
-            if let Ok(Some(status)) = p.child.try_wait() {
-                if !status.success() {
+            if reap(p) {
+                if let Some(status) = p.status.filter(|s| !s.success()) {
                     eprintln!(
                         "balance: {} {} (pid {}) exited with {status}",
                         p.role,
@@ -205,7 +234,6 @@ fn supervise(procs: &mut [Proc]) {
                         p.child.id()
                     );
                 }
-                p.status = Some(status);
                 if p.role == "plant" && wind_down.is_none() {
                     wind_down = Some(Instant::now());
                 }

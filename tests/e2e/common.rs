@@ -1,0 +1,113 @@
+//! Helpers shared by the end-to-end tests: running `balance` with a watchdog, unique
+//! domains, and reading the summary line.
+
+use std::io::Read;
+use std::path::PathBuf;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+pub const BALANCE: &str = env!("CARGO_BIN_EXE_balance");
+
+/// A domain name no other test (or concurrent test run) uses.
+pub fn domain(test: &str) -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos()
+        % 1_000_000_000;
+    format!("t-{test}-{}-{nanos}", std::process::id())
+}
+
+/// A scratch folder for one test.
+pub fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("balance-e2e-{}", domain(test)));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+pub fn balance(args: &[&str]) -> Command {
+    let mut cmd = Command::new(BALANCE);
+    cmd.args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    cmd
+}
+
+/// Waits for `child` with a watchdog: past `limit` the child is killed and the test fails.
+pub fn wait_with_watchdog(mut child: Child, limit: Duration) -> Output {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            let mut stdout = Vec::new();
+            let mut stderr = Vec::new();
+            child.stdout.take().map(|mut s| s.read_to_end(&mut stdout));
+            child.stderr.take().map(|mut s| s.read_to_end(&mut stderr));
+            return Output {
+                status,
+                stdout,
+                stderr,
+            };
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("watchdog: balance did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Runs `balance args…` to completion (at most `limit`).
+pub fn run(args: &[&str], limit: Duration) -> Output {
+    wait_with_watchdog(balance(args).spawn().expect("cannot start balance"), limit)
+}
+
+/// The JSON summary line `balance launch` prints last on stdout.
+pub fn summary(out: &Output) -> Value {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout.lines().last().unwrap_or_else(|| {
+        panic!(
+            "no summary; stderr:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("summary is not JSON ({e}): {line}"))
+}
+
+/// Files of `domain` left under iceoryx2's roots.
+pub fn leftovers(domain: &str) -> Vec<String> {
+    let prefix = format!("balance_{domain}_");
+    let mut found = Vec::new();
+    fn walk(dir: &std::path::Path, prefix: &str, found: &mut Vec<String>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if name.starts_with(prefix) {
+                found.push(e.path().display().to_string());
+            } else if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+                walk(&e.path(), prefix, found);
+            }
+        }
+    }
+    for root in ["/dev/shm", "/tmp/iceoryx2"] {
+        walk(std::path::Path::new(root), &prefix, &mut found);
+    }
+    found
+}
+
+/// Whether a process with this pid still exists (and is not a zombie).
+pub fn alive(pid: u64) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => !stat
+            .split(')')
+            .nth(1)
+            .map(|r| r.trim_start().starts_with('Z'))
+            .unwrap_or(false),
+        Err(_) => false,
+    }
+}
