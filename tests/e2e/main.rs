@@ -1,6 +1,7 @@
 //! End-to-end tests: each starts the real `balance` binary, whose processes talk over
 //! iceoryx2, in a domain of its own, under a watchdog so that a hang fails fast.
 
+mod bench;
 mod common;
 mod graph;
 mod layering;

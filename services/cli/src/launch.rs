@@ -40,19 +40,33 @@ pub struct LaunchArgs {
     pub quiet: bool,
 }
 
-struct Proc {
-    role: &'static str,
-    name: String,
-    child: Child,
-    status: Option<ExitStatus>,
+/// A child process and what its supervisor learned of it.
+pub(crate) struct Proc {
+    pub(crate) role: &'static str,
+    pub(crate) name: String,
+    pub(crate) child: Child,
+    pub(crate) status: Option<ExitStatus>,
     /// CPU time the process used (user + system) [s], from `wait4`'s resource usage.
-    cpu_s: f64,
+    pub(crate) cpu_s: f64,
     signalled: u8,
+}
+
+impl Proc {
+    pub(crate) fn new(role: &'static str, name: String, child: Child) -> Self {
+        Self {
+            role,
+            name,
+            child,
+            status: None,
+            cpu_s: 0.0,
+            signalled: 0,
+        }
+    }
 }
 
 /// Reaps `p` if it has exited, recording its status and CPU time. `std`'s `try_wait` does
 /// not report resource usage, hence `wait4`.
-fn reap(p: &mut Proc) -> bool {
+pub(crate) fn reap(p: &mut Proc) -> bool {
     use std::os::unix::process::ExitStatusExt;
     let mut status = 0;
     // SAFETY: rusage is plain data; wait4 writes it and the status for our own child.
@@ -123,14 +137,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
         let child = cmd
             .spawn()
             .with_context(|| format!("cannot start {role}"))?;
-        Ok(Proc {
-            role,
-            name,
-            child,
-            status: None,
-            cpu_s: 0.0,
-            signalled: 0,
-        })
+        Ok(Proc::new(role, name, child))
     };
 
     let mut procs = Vec::new();
@@ -220,7 +227,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
 
 /// Waits for every child; reports each exit. When the plant has ended or a stop was
 /// requested, the others get `GRACE` to finish, then SIGTERM, then SIGKILL.
-fn supervise(procs: &mut [Proc]) {
+pub(crate) fn supervise(procs: &mut [Proc]) {
     let mut wind_down: Option<Instant> = None;
     let mut forwarded = false;
     loop {

@@ -1,7 +1,9 @@
 //! The command line: argument parsing, config loading with overrides, the launcher, and the
 //! thin entry points of each role. This crate is a leaf: nothing depends on it.
 
+pub mod bench;
 pub mod launch;
+pub mod ring;
 pub mod roles;
 
 use std::path::PathBuf;
@@ -41,6 +43,11 @@ pub enum Command {
     Doctor(DomainArgs),
     /// Remove what dead processes of a domain left behind (records and shared memory).
     Clean(DomainArgs),
+    /// Measure the loop against a raw iceoryx2 ring in the same run (see docs/PERFORMANCE.md).
+    Bench(bench::BenchArgs),
+    /// One process of the benchmark's raw iceoryx2 ring (started by `balance bench`).
+    #[command(hide = true)]
+    BenchRing(ring::RingArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -169,5 +176,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Doctor(args) => roles::doctor(&args.domain),
         Command::Clean(args) => roles::clean(&args.domain),
+        Command::Bench(args) => bench::bench(args),
+        Command::BenchRing(args) => ring::ring(args),
     }
 }

@@ -1,0 +1,53 @@
+//! `balance bench` itself works: a quick run reports every figure it promises, with values a
+//! real measurement gives (positive rates, latencies, ordered percentiles). Speed targets are
+//! not asserted here; they belong to the benchmark's own output (docs/PERFORMANCE.md).
+
+use std::time::Duration;
+
+use crate::common::*;
+
+#[test]
+fn quick_bench_reports_every_figure() {
+    let out = run(
+        &["bench", "--quick", "--json", "--rates", "1000,10000"],
+        Duration::from_secs(120),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let l = &r["lockstep"];
+    for key in [
+        "steps_per_s",
+        "ratio_to_ring",
+        "with_4_shadows_steps_per_s",
+        "in_process_steps_per_s",
+    ] {
+        assert!(l[key].as_f64().unwrap() > 0.0, "lockstep.{key}: {l}");
+    }
+    for wait in ["event", "hybrid", "spin"] {
+        assert!(
+            r["ring_unpaced"][wait]["round_trips_per_s"]
+                .as_f64()
+                .unwrap()
+                > 0.0
+        );
+        assert_eq!(l["by_wait"][wait]["fell"], false);
+    }
+    let rt = r["realtime"].as_array().unwrap();
+    assert_eq!(rt.len(), 3, "two hybrid rates and 1 kHz event");
+    for run in rt {
+        for side in ["graph", "ring"] {
+            let lat = &run[side]["latency"];
+            let (p50, p99, max) = (
+                lat["p50_us"].as_f64().unwrap(),
+                lat["p99_us"].as_f64().unwrap(),
+                lat["max_us"].as_f64().unwrap(),
+            );
+            assert!(0.0 < p50 && p50 <= p99 && p99 <= max.ceil(), "{side} {run}");
+            assert!(run[side]["cpu_share_total"].as_f64().unwrap() > 0.0);
+        }
+    }
+}
