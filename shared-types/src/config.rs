@@ -138,6 +138,10 @@ pub struct RunConfig {
     /// The default wait strategy of every process; a section's own `wait` overrides it.
     #[serde(default)]
     pub wait: WaitConfig,
+    /// Lock every process's memory in RAM (`mlockall`) so no page fault stalls a tick.
+    /// Needs CAP_IPC_LOCK or a large enough `ulimit -l`.
+    #[serde(default)]
+    pub lock_memory: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -188,6 +192,9 @@ pub struct PlantConfig {
     pub deadline_fraction: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wait: Option<WaitConfig>,
+    /// Pin the plant to this CPU (0-based); absent = let the OS schedule it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu: Option<usize>,
 }
 
 fn default_substeps() -> u32 {
@@ -226,6 +233,9 @@ pub struct SensorConfig {
     pub v_quantum_mps: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wait: Option<WaitConfig>,
+    /// Pin sensor-noise to this CPU.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu: Option<usize>,
 }
 
 impl Default for SensorConfig {
@@ -241,6 +251,7 @@ impl Default for SensorConfig {
             x_quantum_m: 0.0,
             v_quantum_mps: 0.0,
             wait: None,
+            cpu: None,
         }
     }
 }
@@ -297,6 +308,9 @@ pub struct ControllerConfig {
     pub restart: Restart,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wait: Option<WaitConfig>,
+    /// Pin this controller's process to this CPU.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu: Option<usize>,
 }
 
 /// A configuration that failed to parse or validate.

@@ -138,11 +138,33 @@ impl Overrides {
     }
 }
 
-/// Builds every configured controller once, so that a bad parameter stops the launch before
-/// any process starts.
+/// Builds every configured controller once and checks the CPU numbers against this machine,
+/// so that a bad value stops the launch before any process starts.
 pub fn check_controllers(config: &Config) -> Result<()> {
     for entry in &config.controllers {
         balance_controller::build(entry, config)?;
+    }
+    let cpus = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let pinned = [
+        ("plant.cpu".to_string(), config.plant.cpu),
+        ("sensor.cpu".to_string(), config.sensor.cpu),
+    ]
+    .into_iter()
+    .chain(
+        config
+            .controllers
+            .iter()
+            .map(|c| (format!("controllers[{}].cpu", c.name), c.cpu)),
+    );
+    for (field, cpu) in pinned {
+        if let Some(cpu) = cpu.filter(|c| *c >= cpus) {
+            bail!(
+                "{field} = {cpu} does not exist: this machine has CPUs 0 to {}",
+                cpus - 1
+            );
+        }
     }
     Ok(())
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{bail, Result};
-use balance_ipc::{clean, signal};
+use balance_ipc::{clean, signal, time};
 use balance_types::config::ControllerConfig;
 use balance_types::{ControllerName, Domain};
 use clap::Args;
@@ -57,9 +57,31 @@ pub struct ControllerArgs {
     pub overrides: Overrides,
 }
 
+/// Applies the process-level options of the config: memory locking and CPU pinning.
+fn process_options(lock_memory: bool, cpu: Option<usize>) -> Result<()> {
+    if lock_memory {
+        time::lock_memory().map_err(|e| {
+            anyhow::anyhow!("run.lock_memory = true but mlockall failed ({e}); raise `ulimit -l`, run with CAP_IPC_LOCK, or set it to false")
+        })?;
+    }
+    if let Some(cpu) = cpu {
+        let cpus = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1);
+        time::pin_to_cpu(cpu).map_err(|e| {
+            anyhow::anyhow!(
+                "cpu = {cpu} cannot be used ({e}); this machine has CPUs 0..{}",
+                cpus - 1
+            )
+        })?;
+    }
+    Ok(())
+}
+
 pub fn plant(args: PlantArgs) -> Result<ExitCode> {
     signal::install();
     let config = args.overrides.load()?;
+    process_options(config.run.lock_memory, config.plant.cpu)?;
     let opts = balance_plant::PlantOptions {
         trajectory: args.trajectory,
         summary: args.summary_out.clone(),
@@ -75,6 +97,7 @@ pub fn plant(args: PlantArgs) -> Result<ExitCode> {
 pub fn sensor(args: SensorArgs) -> Result<ExitCode> {
     signal::install();
     let config = args.overrides.load()?;
+    process_options(config.run.lock_memory, config.sensor.cpu)?;
     let sensor = balance_sensor_noise::Sensor::new(config.sensor, config.run.seed);
     balance_sensor_noise::run(&args.domain, sensor, config.sensor_wait())?;
     Ok(ExitCode::SUCCESS)
@@ -92,6 +115,7 @@ pub fn controller(args: ControllerArgs) -> Result<ExitCode> {
             params: Default::default(),
             restart: Default::default(),
             wait: None,
+            cpu: None,
         },
         (None, None) => {
             let names: Vec<&str> = config.controllers.iter().map(|c| c.name.as_str()).collect();
@@ -107,6 +131,7 @@ pub fn controller(args: ControllerArgs) -> Result<ExitCode> {
     }
     entry.params.extend(args.params);
     let controller = balance_controller::build(&entry, &config)?;
+    process_options(config.run.lock_memory, entry.cpu)?;
     let wait = entry.wait.unwrap_or(config.run.wait);
     balance_controller::node::run(&args.domain, args.name, controller, wait)?;
     Ok(ExitCode::SUCCESS)

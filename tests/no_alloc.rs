@@ -1,0 +1,76 @@
+//! "No allocation per tick": the real plant, sensor-noise and controller loops run in
+//! threads of this process (each with its own iceoryx2 node, as in separate processes) under
+//! a counting global allocator. Two lockstep runs differ only in length; every allocation of
+//! set-up and tear-down happens in both, so the difference is what the extra ticks allocated.
+//!
+//! iceoryx2 0.10 itself allocates once per `Publisher::loan_uninit` (a 48-byte reference-
+//! counted shared state for the sample, `sample_mut_uninit.rs`, found with a backtrace from
+//! this allocator), and a tick has three sends (state, measurement, command). So a tick costs
+//! exactly three allocations, all inside iceoryx2; the test proves our loops add none.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_of_run(ticks: u64) -> u64 {
+    let domain =
+        balance_types::Domain::new(&format!("t-alloc-{}-{ticks}", std::process::id())).unwrap();
+    let mut config = balance_types::Config::default_config();
+    config.run.mode = balance_types::config::Mode::Lockstep;
+    config.run.duration_s = Some(ticks as f64 / config.run.rate_hz);
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    std::thread::scope(|s| {
+        let (d, c) = (&domain, &config);
+        s.spawn(move || {
+            let sensor = balance_sensor_noise::Sensor::new(c.sensor, c.run.seed);
+            balance_sensor_noise::run(d, sensor, c.sensor_wait()).unwrap();
+        });
+        s.spawn(move || {
+            let entry = &c.controllers[0];
+            let controller = balance_controller::build(entry, c).unwrap();
+            balance_controller::node::run(d, entry.name, controller, c.run.wait).unwrap();
+        });
+        let summary = balance_plant::run(c, d, &balance_plant::PlantOptions::default()).unwrap();
+        assert_eq!(summary.ticks, ticks);
+        assert!(!summary.fell);
+    });
+    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    balance_ipc::clean::clean_domain(&domain).unwrap();
+    after - before
+}
+
+#[test]
+fn ticks_do_not_allocate() {
+    const EXTRA_TICKS: u64 = 40_000;
+    const ICEORYX_PER_TICK: u64 = 3;
+    let short = allocations_of_run(1_000);
+    let long = allocations_of_run(1_000 + EXTRA_TICKS);
+    let extra = long.saturating_sub(short);
+    // One more allocation per tick anywhere in our loops would add 40 000; set-up and
+    // tear-down vary between runs by about a thousand (measured: ±1 300).
+    let allowed = ICEORYX_PER_TICK * EXTRA_TICKS + 5_000;
+    assert!(
+        extra <= allowed,
+        "{EXTRA_TICKS} extra ticks allocated {extra} times, more than iceoryx2's {ICEORYX_PER_TICK} per tick (short run: {short}, long: {long})"
+    );
+}
