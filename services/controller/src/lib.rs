@@ -7,9 +7,12 @@
 //! Every algorithm computes the horizontal force `u` [N] that the paper's gains and weights
 //! are stated for, and returns the wheel torque `τ = r · u` [N·m].
 
+pub mod fuzzy;
+pub mod lqr;
 pub mod node;
 pub mod params;
 pub mod pid;
+pub mod riccati;
 
 use balance_types::config::{ControllerConfig, ParamValue};
 use balance_types::Config;
@@ -48,7 +51,12 @@ pub trait Controller: Send {
 
 /// Every algorithm this crate provides, with its presets.
 pub fn algorithms() -> Vec<(&'static str, &'static [&'static str])> {
-    vec![("pid", pid::PRESETS)]
+    vec![
+        ("pid", pid::PRESETS),
+        ("lqr", lqr::PRESETS),
+        ("fuzzy", fuzzy::PRESETS),
+        ("fuzzy-pdi", fuzzy::PRESETS),
+    ]
 }
 
 /// Builds the controller a config entry describes: algorithm, preset, then each `params`
@@ -56,6 +64,9 @@ pub fn algorithms() -> Vec<(&'static str, &'static [&'static str])> {
 pub fn build(entry: &ControllerConfig, config: &Config) -> Result<Box<dyn Controller>, ParamError> {
     let mut controller: Box<dyn Controller> = match entry.algo.as_str() {
         "pid" => Box::new(pid::Pid::new(entry.preset.as_deref(), config)?),
+        "lqr" => Box::new(lqr::Lqr::new(entry.preset.as_deref(), config)?),
+        "fuzzy" => Box::new(fuzzy::Fuzzy::new(false, entry.preset.as_deref(), config)?),
+        "fuzzy-pdi" => Box::new(fuzzy::Fuzzy::new(true, entry.preset.as_deref(), config)?),
         other => {
             let known: Vec<&str> = algorithms().iter().map(|(a, _)| *a).collect();
             return Err(ParamError::new(format!(
