@@ -256,15 +256,6 @@ impl Default for SensorConfig {
     }
 }
 
-/// What the launcher does when a process exits on its own.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Restart {
-    #[default]
-    Never,
-    OnFailure,
-}
-
 /// A parameter value: a number or a word (e.g. a rule table's name).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
@@ -304,8 +295,6 @@ pub struct ControllerConfig {
     /// Parameters applied on top of the preset, with the same keys `balance tune` takes.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub params: BTreeMap<String, ParamValue>,
-    #[serde(default)]
-    pub restart: Restart,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wait: Option<WaitConfig>,
     /// Pin this controller's process to this CPU.
@@ -529,12 +518,12 @@ mod tests {
                 "plant.max_torque_nm = inf",
             ),
             (
-                "active_controller = \"pid\"",
+                "active_controller = \"lqr\"",
                 "active_controller = \"lqrr\"",
                 "plant.active_controller = \"lqrr\"",
             ),
             (
-                "active_controller = \"pid\"",
+                "active_controller = \"lqr\"",
                 "active_controller = \"Bad Name\"",
                 "controller name \"Bad Name\"",
             ),

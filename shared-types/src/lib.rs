@@ -11,12 +11,14 @@
 //! the paper's cart–pendulum model takes.
 
 pub mod config;
+pub mod event;
 pub mod model;
 pub mod msg;
 pub mod name;
 pub mod services;
 
 pub use config::{Config, ConfigError};
+pub use event::{Event, EventKind};
 pub use model::{RobotModel, StateVec};
 pub use msg::{Command, Measurement, PlantState};
 pub use name::{ControllerName, Domain, NameError};

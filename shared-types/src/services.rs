@@ -9,6 +9,9 @@ pub const MEASUREMENT: &str = "balance/measurement";
 /// Every controller → plant, logger: each controller's command ([`crate::Command`]).
 pub const COMMAND: &str = "balance/command";
 
+/// Plant and controllers → logger, CLI: what happened besides the data ([`crate::Event`]).
+pub const EVENTS: &str = "balance/events";
+
 /// Event services that wake the waiting side of each hand-off (one per data service).
 pub const STATE_READY: &str = "balance/state/ready";
 pub const MEASUREMENT_READY: &str = "balance/measurement/ready";

@@ -58,7 +58,10 @@ fn lockstep_pid_balances_through_three_processes() {
         BTreeSet::from(["controller", "plant", "sensor-noise"])
     );
     let pids: BTreeSet<u64> = procs.iter().map(|p| p["pid"].as_u64().unwrap()).collect();
-    assert_eq!(pids.len(), 3, "three distinct processes: {procs:?}");
+    assert_eq!(pids.len(), procs.len(), "one process per role: {procs:?}");
+    assert!(procs
+        .iter()
+        .any(|p| p["role"] == "controller" && p["name"] == "pid"));
     assert!(procs.iter().all(|p| p["exit"]["code"] == 0), "{procs:?}");
     assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
 }
@@ -186,7 +189,14 @@ fn bad_configs_fail_naming_field_and_value_and_start_nothing() {
         std::fs::write(&path, text).unwrap();
         path.display().to_string()
     };
-    let nan_gain = write("nan.toml", format!("{default}params = {{ kp = nan }}\n"));
+    let nan_gain = write(
+        "nan.toml",
+        default.replacen(
+            "preset = \"paper-50\"",
+            "params = { kp = nan }\npreset = \"paper-50\"",
+            1,
+        ),
+    );
     let unknown_field = write(
         "unknown.toml",
         default.replacen("[plant]", "[plant]\nmass = 3", 1),

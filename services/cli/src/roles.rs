@@ -113,7 +113,6 @@ pub fn controller(args: ControllerArgs) -> Result<ExitCode> {
             algo: algo.clone(),
             preset: None,
             params: Default::default(),
-            restart: Default::default(),
             wait: None,
             cpu: None,
         },
