@@ -48,7 +48,14 @@ fn allocations_of_run(ticks: u64) -> u64 {
         s.spawn(move || {
             let entry = &c.controllers[0];
             let controller = balance_controller::build(entry, c).unwrap();
-            balance_controller::node::run(d, entry.name, controller, c.run.wait).unwrap();
+            balance_controller::node::run(
+                d,
+                entry.name,
+                controller,
+                c.controller_wait(entry),
+                None,
+            )
+            .unwrap();
         });
         let summary = balance_plant::run(c, d, &balance_plant::PlantOptions::default()).unwrap();
         assert_eq!(summary.ticks, ticks);

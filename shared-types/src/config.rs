@@ -30,6 +30,9 @@ pub struct Config {
     #[serde(default)]
     pub sensor: SensorConfig,
     pub controllers: Vec<ControllerConfig>,
+    /// Weights of the running cost the logger reports.
+    #[serde(default)]
+    pub cost: CostConfig,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -136,8 +139,10 @@ pub struct RunConfig {
     #[serde(default)]
     pub seed: u64,
     /// The default wait strategy of every process; a section's own `wait` overrides it.
-    #[serde(default)]
-    pub wait: WaitConfig,
+    /// Absent: chosen by mode and rate from `balance bench`'s measurements (see
+    /// [`Config::default_wait`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wait: Option<WaitConfig>,
     /// Lock every process's memory in RAM (`mlockall`) so no page fault stalls a tick.
     /// Needs CAP_IPC_LOCK or a large enough `ulimit -l`.
     #[serde(default)]
@@ -167,6 +172,21 @@ pub struct Push {
 pub struct PlantConfig {
     /// The controller whose commands the plant applies at start.
     pub active_controller: ControllerName,
+    /// Where the watchdog switches when the active controller fails; absent = zero torque.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fallback_controller: Option<ControllerName>,
+    /// Consecutive missed deadlines of the active controller before the watchdog switches
+    /// to the fallback (an invalid command or a dead process switches at once).
+    #[serde(default = "default_watchdog_ticks")]
+    pub watchdog_ticks: u32,
+    /// Bumpless swaps ramp from the torque applied last to the new controller's over this
+    /// long [ms].
+    #[serde(default = "default_transition_ms")]
+    pub transition_ms: f64,
+    /// A controller that has sent no command for this long [ms of simulated time] is taken
+    /// as gone: it leaves `balance status` and cannot be swapped to.
+    #[serde(default = "default_liveness_ms")]
+    pub liveness_ms: f64,
     /// RK4 steps per tick.
     #[serde(default = "default_substeps")]
     pub substeps: u32,
@@ -197,6 +217,15 @@ pub struct PlantConfig {
     pub cpu: Option<usize>,
 }
 
+fn default_watchdog_ticks() -> u32 {
+    50
+}
+fn default_transition_ms() -> f64 {
+    50.0
+}
+fn default_liveness_ms() -> f64 {
+    200.0
+}
 fn default_substeps() -> u32 {
     4
 }
@@ -256,6 +285,39 @@ impl Default for SensorConfig {
     }
 }
 
+/// What the launcher does when a process exits on its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Restart {
+    /// Report the exit and leave it.
+    #[default]
+    Never,
+    /// Start it again after a non-zero exit or a signal (not after a clean exit).
+    OnFailure,
+}
+
+/// Weights of the running cost `J = ∫ (sᵀ Q s + R u²) dt` that the logger reports for the
+/// applied loop and for each controller's command, with s = [x, v, pitch, pitch rate] and u
+/// the horizontal force τ / r [N] (the paper's Q and R weigh the force, not the torque).
+/// The defaults are the paper's Q1 = diag(10, 100) on pitch and pitch rate and R1 = 0.001.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CostConfig {
+    /// Diagonal of Q over [x, v, pitch, pitch rate]: [1/m², s²/m², 1/rad², s²/rad²].
+    pub q_diag: [f64; 4],
+    /// R on the force u [1/N²].
+    pub r_force: f64,
+}
+
+impl Default for CostConfig {
+    fn default() -> Self {
+        Self {
+            q_diag: [0.0, 0.0, 10.0, 100.0],
+            r_force: 0.001,
+        }
+    }
+}
+
 /// A parameter value: a number or a word (e.g. a rule table's name).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
@@ -295,6 +357,13 @@ pub struct ControllerConfig {
     /// Parameters applied on top of the preset, with the same keys `balance tune` takes.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub params: BTreeMap<String, ParamValue>,
+    /// What `balance launch` does when this controller's process fails.
+    #[serde(default)]
+    pub restart: Restart,
+    /// A fault to inject for robustness tests (`nan-after=N`, `garbage-after=N`,
+    /// `stall-after=N`: after N steps the controller sends NaN, an absurd torque, or nothing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wait: Option<WaitConfig>,
     /// Pin this controller's process to this CPU.
@@ -403,6 +472,21 @@ impl Config {
             non_negative(&format!("plant.pushes[{i}].at_s"), push.at_s)?;
             finite(&format!("plant.pushes[{i}].impulse_ns"), push.impulse_ns)?;
         }
+        if plant.watchdog_ticks == 0 {
+            return Err(ConfigError::Invalid(
+                "plant.watchdog_ticks = 0 must be at least 1".into(),
+            ));
+        }
+        if !(plant.transition_ms.is_finite()
+            && plant.transition_ms >= 0.0
+            && plant.transition_ms <= 10_000.0)
+        {
+            return Err(ConfigError::Invalid(format!(
+                "plant.transition_ms = {} must be in [0, 10000]",
+                plant.transition_ms
+            )));
+        }
+        positive("plant.liveness_ms", plant.liveness_ms)?;
         if plant.command_timeout_ms == 0 {
             return Err(ConfigError::Invalid(
                 "plant.command_timeout_ms = 0 must be at least 1".into(),
@@ -431,6 +515,10 @@ impl Config {
             non_negative(field, v)?;
         }
         finite("sensor.gyro_bias_radps", s.gyro_bias_radps)?;
+        for (i, q) in self.cost.q_diag.iter().enumerate() {
+            non_negative(&format!("cost.q_diag[{i}]"), *q)?;
+        }
+        non_negative("cost.r_force", self.cost.r_force)?;
         if self.controllers.is_empty() {
             return Err(ConfigError::Invalid(
                 "controllers is empty; add at least one [[controllers]] table".into(),
@@ -445,6 +533,21 @@ impl Config {
                 )));
             }
             names.push(c.name.as_str());
+        }
+        if let Some(fallback) = &plant.fallback_controller {
+            if !names.contains(&fallback.as_str()) {
+                return Err(ConfigError::Invalid(format!(
+                    "plant.fallback_controller = {:?} is not a configured controller; configured: {}",
+                    fallback.as_str(),
+                    names.join(", ")
+                )));
+            }
+            if fallback == &plant.active_controller {
+                return Err(ConfigError::Invalid(format!(
+                    "plant.fallback_controller = {:?} is also the active controller; choose another one to fall back to",
+                    fallback.as_str()
+                )));
+            }
         }
         if !names.contains(&plant.active_controller.as_str()) {
             names.sort_unstable();
@@ -473,12 +576,31 @@ impl Config {
         self.controllers.iter().find(|c| &c.name == name)
     }
 
+    /// The wait strategy of processes without one of their own. Measured on this 2-core VM
+    /// (docs/PERFORMANCE.md): in lockstep, `hybrid` is ~8× faster than `event`; in realtime
+    /// at 1 kHz, `event` misses fewer deadlines and costs a third of the CPU, because a poll
+    /// of 100 µs before a message that comes 1 ms later only takes CPU from the others. So:
+    /// `hybrid` for lockstep and for ticks shorter than 200 µs (above 5 kHz), else `event`.
+    pub fn default_wait(&self) -> WaitConfig {
+        self.run.wait.unwrap_or(match self.run.mode {
+            Mode::Realtime if self.run.rate_hz <= 5_000.0 => WaitConfig {
+                strategy: WaitStrategy::Event,
+                spin_us: 0,
+            },
+            _ => WaitConfig::default(),
+        })
+    }
+
     pub fn plant_wait(&self) -> WaitConfig {
-        self.plant.wait.unwrap_or(self.run.wait)
+        self.plant.wait.unwrap_or(self.default_wait())
     }
 
     pub fn sensor_wait(&self) -> WaitConfig {
-        self.sensor.wait.unwrap_or(self.run.wait)
+        self.sensor.wait.unwrap_or(self.default_wait())
+    }
+
+    pub fn controller_wait(&self, entry: &ControllerConfig) -> WaitConfig {
+        entry.wait.unwrap_or(self.default_wait())
     }
 }
 
@@ -497,6 +619,94 @@ mod tests {
     #[test]
     fn bad_configs_name_the_field() {
         let cases: &[(&str, &str, &str)] = &[
+            ("substeps = 4", "substeps = 1001", "plant.substeps = 1001"),
+            (
+                "max_torque_nm = 1.0",
+                "max_torque_nm = 0",
+                "plant.max_torque_nm = 0",
+            ),
+            (
+                "command_timeout_ms = 1000",
+                "command_timeout_ms = 0",
+                "plant.command_timeout_ms = 0",
+            ),
+            (
+                "watchdog_ticks = 50",
+                "watchdog_ticks = 0",
+                "plant.watchdog_ticks = 0",
+            ),
+            (
+                "watchdog_ticks = 50",
+                "watchdog_ticks = -1",
+                "invalid value: integer `-1`",
+            ),
+            (
+                "transition_ms = 50",
+                "transition_ms = -1",
+                "plant.transition_ms = -1",
+            ),
+            (
+                "transition_ms = 50",
+                "transition_ms = \"slow\"",
+                "invalid type: string",
+            ),
+            (
+                "fallback_controller = \"pid\"",
+                "fallback_controller = \"pdi\"",
+                "plant.fallback_controller = \"pdi\"",
+            ),
+            (
+                "fallback_controller = \"pid\"",
+                "fallback_controller = \"lqr\"",
+                "is also the active controller",
+            ),
+            (
+                "name = \"fuzzy\"",
+                "name = \"pid\"",
+                "the name \"pid\" is used twice",
+            ),
+            (
+                "x_std_m = 0.0005",
+                "x_std_m = -0.1",
+                "sensor.x_std_m = -0.1",
+            ),
+            (
+                "v_std_mps = 0.005",
+                "v_std_mps = inf",
+                "sensor.v_std_mps = inf",
+            ),
+            ("seed = 1", "seed = -1", "invalid value: integer `-1`"),
+            ("seed = 1", "seed = 1.5", "invalid type: floating point"),
+            (
+                "# duration_s = 10.0",
+                "duration_s = -3",
+                "run.duration_s = -3",
+            ),
+            (
+                "# [[plant.pushes]]\n# at_s = 2.0\n# impulse_ns = 0.05",
+                "[[plant.pushes]]\nat_s = -2.0\nimpulse_ns = 0.05",
+                "plant.pushes[0].at_s = -2",
+            ),
+            (
+                "restart = \"on-failure\"",
+                "restart = \"always\"",
+                "unknown variant `always`",
+            ),
+            (
+                "preset = \"full\"",
+                "presett = \"full\"",
+                "unknown field `presett`",
+            ),
+            (
+                "[plant.initial]",
+                "[plant.initial]\nroll_rad = 0.1",
+                "unknown field `roll_rad`",
+            ),
+            (
+                "# [model] holds",
+                "[model]\ncom_height_m = 0\n#",
+                "model.com_height_m = 0",
+            ),
             ("rate_hz = 1000", "rate_hz = 0", "run.rate_hz = 0"),
             ("rate_hz = 1000", "rate_hz = -5", "run.rate_hz = -5"),
             ("rate_hz = 1000", "rate_hz = nan", "run.rate_hz = NaN"),
@@ -542,6 +752,13 @@ mod tests {
                 "pitch_rad = 2.0",
                 "plant.initial.pitch_rad = 2",
             ),
+            (
+                "q_diag = [0.0, 0.0, 10.0, 100.0]",
+                "q_diag = [0.0, -1.0, 10.0, 100.0]",
+                "cost.q_diag[1] = -1",
+            ),
+            ("r_force = 0.001", "r_force = nan", "cost.r_force = NaN"),
+            ("r_force = 0.001", "r = 0.001", "unknown field `r`"),
         ];
         for (from, to, expect) in cases {
             let base = DEFAULT_TOML;

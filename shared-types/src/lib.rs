@@ -11,6 +11,7 @@
 //! the paper's cart–pendulum model takes.
 
 pub mod config;
+pub mod control;
 pub mod event;
 pub mod model;
 pub mod msg;

@@ -12,10 +12,19 @@ pub const COMMAND: &str = "balance/command";
 /// Plant and controllers → logger, CLI: what happened besides the data ([`crate::Event`]).
 pub const EVENTS: &str = "balance/events";
 
+/// The plant's control-plane server (swap, push, reset, status).
+pub const CONTROL: &str = "balance/control";
+
+/// A controller's control-plane server (tune, params): `balance/control/<name>`.
+pub fn controller_control(name: &crate::ControllerName) -> String {
+    format!("balance/control/{}", name.as_str())
+}
+
 /// Event services that wake the waiting side of each hand-off (one per data service).
 pub const STATE_READY: &str = "balance/state/ready";
 pub const MEASUREMENT_READY: &str = "balance/measurement/ready";
 pub const COMMAND_READY: &str = "balance/command/ready";
+pub const EVENTS_READY: &str = "balance/events/ready";
 
 /// How many controllers a graph supports at once (publishers on `balance/command`).
 pub const MAX_CONTROLLERS: usize = 16;

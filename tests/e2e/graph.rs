@@ -53,9 +53,10 @@ fn lockstep_pid_balances_through_three_processes() {
     }
     let procs = s["processes"].as_array().unwrap();
     let roles: BTreeSet<&str> = procs.iter().map(|p| p["role"].as_str().unwrap()).collect();
+    // The Rerun logger comes by default (web viewer); it is an observer of the three.
     assert_eq!(
         roles,
-        BTreeSet::from(["controller", "plant", "sensor-noise"])
+        BTreeSet::from(["controller", "logger", "plant", "sensor-noise"])
     );
     let pids: BTreeSet<u64> = procs.iter().map(|p| p["pid"].as_u64().unwrap()).collect();
     assert_eq!(pids.len(), procs.len(), "one process per role: {procs:?}");

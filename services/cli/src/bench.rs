@@ -10,7 +10,10 @@
 //! 3. the same loop in one process without IPC (the upper bound of our own code);
 //! 4. realtime at each rate (default 1, 10, 20 kHz; hybrid waits), ring first, then the graph:
 //!    deadline misses, loop latency percentiles and CPU share per process;
-//! 5. realtime 1 kHz with `event` waits, ring and graph (the CPU bar).
+//! 5. realtime 1 kHz with `event` waits, ring and graph (the CPU bar);
+//! 6. the Rerun logger writing every sample to an `.rrd` (no live view): realtime at 1 and
+//!    10 kHz and lockstep, with the default three controllers: samples/s, rows/s, its CPU
+//!    share and any sample it lost. Every other graph run has no logger (`--viewer none`).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -46,6 +49,9 @@ pub struct BenchArgs {
     /// Rewrite this Markdown file (docs/PERFORMANCE.md) with the method and the figures.
     #[arg(long)]
     pub markdown: Option<PathBuf>,
+    /// Only the logger's runs (step 6).
+    #[arg(long)]
+    pub logger_only: bool,
 }
 
 const STRATEGIES: [WaitStrategy; 3] = [
@@ -86,7 +92,7 @@ fn ring(count: u64, rate_hz: f64, wait: WaitStrategy) -> Result<Value> {
             .spawn()?;
         procs.push(Proc::new("ring", index.to_string(), child));
     }
-    supervise(&mut procs);
+    supervise(&mut procs, &mut |_| None);
     balance_ipc::clean::clean_domain(&domain)?;
     let text = std::fs::read_to_string(&out).context("the ring driver wrote no result")?;
     let _ = std::fs::remove_file(&out);
@@ -97,14 +103,20 @@ fn ring(count: u64, rate_hz: f64, wait: WaitStrategy) -> Result<Value> {
     Ok(result)
 }
 
-/// Runs `balance launch` with `config` and returns its summary.
+/// Runs `balance launch` with `config` and no logger and returns its summary.
 fn graph(config: &Config) -> Result<Value> {
+    graph_with(config, &["--viewer", "none"])
+}
+
+/// Runs `balance launch` with `config` and the `extra` options and returns its summary.
+fn graph_with(config: &Config, extra: &[&str]) -> Result<Value> {
     let dir = std::env::temp_dir().join(format!("balance-bench-{}", Domain::fresh()));
     std::fs::create_dir_all(&dir)?;
     let cfg = dir.join("config.toml");
     std::fs::write(&cfg, config.to_toml())?;
     let out = std::process::Command::new(exe()?)
         .args(["launch", "--quiet", "--config", &cfg.display().to_string()])
+        .args(extra)
         .stdin(Stdio::null())
         .stderr(Stdio::null())
         .output()?;
@@ -132,12 +144,53 @@ fn graph(config: &Config) -> Result<Value> {
     Ok(s)
 }
 
+/// Runs the default graph (three controllers) with the logger writing every sample to an
+/// `.rrd` and no live view; returns the logger's figures over the plant's loop time.
+fn logger_run(mode: Mode, rate_hz: f64, ticks: u64) -> Result<Value> {
+    let rrd = std::env::temp_dir().join(format!("balance-bench-{}.rrd", Domain::fresh()));
+    let path = rrd.display().to_string();
+    let config = base_config(mode, rate_hz, ticks, WaitStrategy::Hybrid);
+    let g = graph_with(&config, &["--viewer", "none", "--save", &path])?;
+    let rrd_bytes = std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0);
+    let _ = std::fs::remove_file(&rrd);
+    let (l, wall) = (&g["logger"], f(&g["wall_time_s"]));
+    Ok(json!({
+        "mode": mode.to_string(),
+        "rate_hz": rate_hz,
+        "ticks": g["ticks"],
+        "controllers": config.controllers.len(),
+        "samples_per_s": f(&l["samples"]) / wall,
+        "rows_per_s": f(&l["file"]["written"]) / wall,
+        "cpu_share": g["cpu_share"]["logger:logger"],
+        "lost_samples": l["lost_samples"],
+        "dropped_rows": l["file"]["dropped"],
+        "rrd_bytes": rrd_bytes,
+        "plant_steps_per_s": g["steps_per_s"],
+        "deadline_misses": g["deadline_misses"],
+    }))
+}
+
+/// Step 6: the logger at 1 and 10 kHz realtime, then in lockstep.
+fn logger_runs(rt_secs: f64, lock_ticks: u64, progress: &dyn Fn(&str)) -> Result<Value> {
+    let mut runs = Vec::new();
+    for rate in [1000.0, 10_000.0] {
+        progress(&format!("logger to .rrd: realtime {rate} Hz, {rt_secs} s"));
+        runs.push(logger_run(Mode::Realtime, rate, (rate * rt_secs) as u64)?);
+    }
+    progress(&format!("logger to .rrd: lockstep, {lock_ticks} ticks"));
+    runs.push(logger_run(Mode::Lockstep, 1000.0, lock_ticks)?);
+    Ok(Value::Array(runs))
+}
+
 fn base_config(mode: Mode, rate_hz: f64, ticks: u64, wait: WaitStrategy) -> Config {
     let mut c = Config::default_config();
     c.run.mode = mode;
     c.run.rate_hz = rate_hz;
     c.run.duration_s = Some(ticks as f64 / rate_hz);
-    c.run.wait.strategy = wait;
+    c.run.wait = Some(balance_types::config::WaitConfig {
+        strategy: wait,
+        ..Default::default()
+    });
     c.plant.initial.pitch_rad = 0.05;
     c
 }
@@ -199,6 +252,19 @@ pub fn bench(args: BenchArgs) -> Result<ExitCode> {
     };
     let progress = |what: &str| eprintln!("bench: {what}");
     let mut report = serde_json::Map::new();
+    if args.logger_only {
+        report.insert(
+            "logger".into(),
+            logger_runs(rt_secs, lock_ticks, &progress)?,
+        );
+        let report = Value::Object(report);
+        if args.json {
+            println!("{report}");
+        } else {
+            print!("{}", render_logger(&report));
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
 
     let mut lockstep = serde_json::Map::new();
     let mut ring_fast = serde_json::Map::new();
@@ -267,6 +333,10 @@ pub fn bench(args: BenchArgs) -> Result<ExitCode> {
         }));
     }
     report.insert("realtime".into(), Value::Array(realtime));
+    report.insert(
+        "logger".into(),
+        logger_runs(rt_secs, lock_ticks, &progress)?,
+    );
     report.insert("quick".into(), json!(args.quick));
     let report = Value::Object(report);
 
@@ -334,6 +404,34 @@ fn render(r: &Value) -> String {
             f(&ring["cpu_share_total"]),
         );
     }
+    let _ = writeln!(t);
+    t.push_str(&render_logger(r));
+    t
+}
+
+fn render_logger(r: &Value) -> String {
+    let mut t = String::new();
+    let _ = writeln!(t, "| logger → .rrd (3 controllers) | ticks | samples/s | rows/s | logger CPU (share of one core) | lost samples | dropped rows | .rrd MB | plant steps/s | deadline misses |");
+    let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|---|");
+    for run in r["logger"].as_array().cloned().unwrap_or_default() {
+        let what = match run["mode"].as_str() {
+            Some("lockstep") => "lockstep".to_owned(),
+            _ => format!("realtime {} Hz", run["rate_hz"]),
+        };
+        let _ = writeln!(
+            t,
+            "| {what} | {} | {:.0} | {:.0} | {:.3} | {} | {} | {:.1} | {:.0} | {} |",
+            run["ticks"],
+            f(&run["samples_per_s"]),
+            f(&run["rows_per_s"]),
+            f(&run["cpu_share"]),
+            run["lost_samples"],
+            run["dropped_rows"],
+            f(&run["rrd_bytes"]) / 1e6,
+            f(&run["plant_steps_per_s"]),
+            run["deadline_misses"],
+        );
+    }
     t
 }
 
@@ -353,7 +451,13 @@ fn markdown(table: &str) -> String {
          - **Realtime**: ticks paced on absolute monotonic deadlines; a command later than 0.8 of\n\
            the tick is a deadline miss (the ring uses the same rule for its token). Latency is\n\
            state published → active command received by the plant (ring: token sent → back).\n\
-           CPU share = each process's user + system time (`wait4`) / the loop's wall time, summed.\n\n\
+           CPU share = each process's user + system time (`wait4`) / the loop's wall time, summed.\n\
+         - **Logger**: the default graph (LQR active, PID and fuzzy in shadow) with `balance\n\
+           logger` writing every sample to an `.rrd` (`--viewer none --save`). samples/s = distinct\n\
+           messages received (state, measurement, 3 commands per tick) / the plant's loop time;\n\
+           rows/s = Rerun rows written (16 scalar entities per tick); CPU share as above, for the\n\
+           logger alone (Rerun's encoder and file writer threads included). Every other graph run\n\
+           above has no logger.\n\n\
          ## Figures\n\n{table}"
     )
 }

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use balance_ipc::{clean, signal};
+use balance_types::config::Restart;
 use balance_types::Domain;
 use clap::Args;
 use serde_json::{json, Value};
@@ -21,6 +22,10 @@ use crate::Overrides;
 /// How long children get to finish on their own after the plant ended, or after a stop
 /// request was forwarded, before they are sent SIGTERM, and then SIGKILL.
 const GRACE: Duration = Duration::from_secs(3);
+
+/// How often one controller is restarted under `restart = "on-failure"` before the launcher
+/// gives up on it (a controller that crashes at start would otherwise restart forever).
+const MAX_RESTARTS: u32 = 5;
 
 #[derive(Args, Debug)]
 pub struct LaunchArgs {
@@ -38,6 +43,9 @@ pub struct LaunchArgs {
     /// No status line once a second.
     #[arg(long)]
     pub quiet: bool,
+    /// The Rerun logger's sinks; it is started unless `--viewer none` and no `--save`.
+    #[command(flatten)]
+    pub sinks: crate::logger_cmd::SinkArgs,
 }
 
 /// A child process and what its supervisor learned of it.
@@ -111,6 +119,10 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
         .with_context(|| format!("cannot write {}", config_path.display()))?;
     let summary_path = run_dir.join("plant-summary.json");
     let _ = std::fs::remove_file(&summary_path);
+    let logger_ready = run_dir.join("logger-ready");
+    let logger_stats = run_dir.join("logger-stats.json");
+    let _ = std::fs::remove_file(&logger_ready);
+    let _ = std::fs::remove_file(&logger_stats);
     eprintln!(
         "balance: domain {domain} · {} · {} Hz · {} · active {}",
         config.run.mode,
@@ -142,6 +154,14 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
 
     let mut procs = Vec::new();
     let started = (|| -> Result<()> {
+        // The logger first, so that it sees the run from tick 0; nothing waits for it later.
+        if let Some(extra) =
+            crate::logger_cmd::child_args(&args.sinks, &logger_ready, &logger_stats)
+        {
+            let mut logger = spawn("logger", "logger".into(), extra)?;
+            crate::logger_cmd::wait_ready(&mut logger, &logger_ready);
+            procs.push(logger);
+        }
         procs.push(spawn("sensor-noise", "sensor-noise".into(), vec![])?);
         for c in &config.controllers {
             procs.push(spawn(
@@ -163,7 +183,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
     })();
     if let Err(e) = started {
         signal::request_stop();
-        supervise(&mut procs);
+        supervise(&mut procs, &mut |_| None);
         clean::clean_domain(&domain)?;
         return Err(e);
     }
@@ -176,7 +196,48 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
         );
     }
 
-    supervise(&mut procs);
+    let mut restarts: std::collections::BTreeMap<String, u32> = Default::default();
+    supervise(&mut procs, &mut |p| {
+        let policy = match p.role {
+            "controller" => config
+                .controllers
+                .iter()
+                .find(|c| c.name.as_str() == p.name)
+                .map(|c| c.restart),
+            _ => None,
+        };
+        if policy != Some(Restart::OnFailure) {
+            return None;
+        }
+        let count = restarts.entry(p.name.clone()).or_default();
+        if *count >= MAX_RESTARTS {
+            eprintln!(
+                "balance: {} {} failed {MAX_RESTARTS} times; not restarting it again",
+                p.role, p.name
+            );
+            return None;
+        }
+        *count += 1;
+        match spawn(
+            "controller",
+            p.name.clone(),
+            vec!["--name".into(), p.name.clone()],
+        ) {
+            Ok(new) => {
+                eprintln!(
+                    "balance: restarted {} {} (pid {}; restart {count} of {MAX_RESTARTS})",
+                    p.role,
+                    p.name,
+                    new.child.id()
+                );
+                Some(new)
+            }
+            Err(e) => {
+                eprintln!("balance: cannot restart {} {}: {e:#}", p.role, p.name);
+                None
+            }
+        }
+    });
     let removed = clean::clean_domain(&domain)?;
     let leftovers = clean::leftover_files(&domain);
     if !leftovers.is_empty() {
@@ -187,6 +248,9 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
         .iter()
         .any(|p| p.role == "plant" && p.status.map(|s| s.success()).unwrap_or(false));
     let plant_summary: Option<Value> = std::fs::read_to_string(&summary_path)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let logger_summary: Option<Value> = std::fs::read_to_string(&logger_stats)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
     let processes: Vec<Value> = procs
@@ -211,6 +275,9 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
     };
     summary.insert("domain".into(), json!(domain.as_str()));
     summary.insert("processes".into(), Value::Array(processes));
+    if let Some(logger) = logger_summary {
+        summary.insert("logger".into(), logger);
+    }
     summary.insert("cleaned_files".into(), json!(removed.len()));
     let line = Value::Object(summary).to_string();
     println!("{line}");
@@ -225,12 +292,14 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
     })
 }
 
-/// Waits for every child; reports each exit. When the plant has ended or a stop was
+/// Waits for every child; reports each exit, and offers each failure to `restart` (which
+/// may start a replacement) while the run goes on. When the plant has ended or a stop was
 /// requested, the others get `GRACE` to finish, then SIGTERM, then SIGKILL.
-pub(crate) fn supervise(procs: &mut [Proc]) {
+pub(crate) fn supervise(procs: &mut Vec<Proc>, restart: &mut dyn FnMut(&Proc) -> Option<Proc>) {
     let mut wind_down: Option<Instant> = None;
     let mut forwarded = false;
     loop {
+        let mut restarted = Vec::new();
         for p in procs.iter_mut().filter(|p| p.status.is_none()) {
             if reap(p) {
                 if let Some(status) = p.status.filter(|s| !s.success()) {
@@ -240,12 +309,16 @@ pub(crate) fn supervise(procs: &mut [Proc]) {
                         p.name,
                         p.child.id()
                     );
+                    if wind_down.is_none() && !signal::stop_requested() {
+                        restarted.extend(restart(p));
+                    }
                 }
                 if p.role == "plant" && wind_down.is_none() {
                     wind_down = Some(Instant::now());
                 }
             }
         }
+        procs.extend(restarted);
         if procs.iter().all(|p| p.status.is_some()) {
             return;
         }

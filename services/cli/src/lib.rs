@@ -2,7 +2,10 @@
 //! thin entry points of each role. This crate is a leaf: nothing depends on it.
 
 pub mod bench;
+pub mod control;
+pub mod design;
 pub mod launch;
+pub mod logger_cmd;
 pub mod ring;
 pub mod roles;
 
@@ -10,7 +13,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use balance_types::config::{Mode, ParamValue, WaitStrategy};
+use balance_types::config::{Mode, ParamValue, WaitConfig, WaitStrategy};
 use balance_types::{Config, ControllerName, Domain};
 use clap::{Args, Parser, Subcommand};
 
@@ -36,6 +39,18 @@ pub enum Command {
     SensorNoise(roles::SensorArgs),
     /// Run one controller; joins a running graph.
     Controller(roles::ControllerArgs),
+    /// Stream a running graph to Rerun (live viewer and/or .rrd file); joins a running graph.
+    Logger(logger_cmd::LoggerArgs),
+    /// Make another controller active at the next tick boundary (bumpless by default).
+    Swap(control::SwapArgs),
+    /// Change a running controller's parameters (all given pairs, or none).
+    Tune(control::TuneArgs),
+    /// Push the robot: an impulse [N·s] on its body.
+    Push(control::PushArgs),
+    /// Put the robot upright at rest (or at --pitch).
+    Reset(control::ResetArgs),
+    /// Show a running graph: controllers, the active one, ticks, misses, the last swap.
+    Status(control::StatusArgs),
     /// Print or check configurations.
     #[command(subcommand)]
     Config(ConfigCommand),
@@ -45,6 +60,12 @@ pub enum Command {
     Clean(DomainArgs),
     /// Measure the loop against a raw iceoryx2 ring in the same run (see docs/PERFORMANCE.md).
     Bench(bench::BenchArgs),
+    /// Design tools: LQR gains, poles and loop-rate stability for given weights.
+    #[command(subcommand)]
+    Gains(design::GainsCommand),
+    /// Export a controller's surface as CSV (the fuzzy controller's u(e, de)).
+    #[command(subcommand)]
+    Surface(design::SurfaceCommand),
     /// One process of the benchmark's raw iceoryx2 ring (started by `balance bench`).
     #[command(hide = true)]
     BenchRing(ring::RingArgs),
@@ -79,7 +100,8 @@ pub struct Overrides {
     /// Simulated duration [s]; 0 means run until stopped.
     #[arg(long)]
     pub duration: Option<f64>,
-    /// The active controller (must be configured).
+    /// The active controller (must be configured; if it was the fallback, the previously
+    /// active one becomes the fallback).
     #[arg(long)]
     pub controller: Option<ControllerName>,
     /// Noise seed.
@@ -116,6 +138,11 @@ impl Overrides {
             config.run.duration_s = if d == 0.0 { None } else { Some(d) };
         }
         if let Some(c) = self.controller {
+            // The fallback cannot be the active controller: if the new active one was the
+            // fallback, the previously active one falls back instead.
+            if config.plant.fallback_controller == Some(c) {
+                config.plant.fallback_controller = Some(config.plant.active_controller);
+            }
             config.plant.active_controller = c;
         }
         if let Some(seed) = self.seed {
@@ -125,7 +152,10 @@ impl Overrides {
             config.plant.initial.pitch_rad = p;
         }
         if let Some(w) = self.wait {
-            config.run.wait.strategy = w;
+            config.run.wait = Some(WaitConfig {
+                strategy: w,
+                ..WaitConfig::default()
+            });
             config.plant.wait = None;
             config.sensor.wait = None;
             for c in &mut config.controllers {
@@ -143,6 +173,13 @@ impl Overrides {
 pub fn check_controllers(config: &Config) -> Result<()> {
     for entry in &config.controllers {
         balance_controller::build(entry, config)?;
+        if let Some(fault) = &entry.fault {
+            fault
+                .parse::<balance_controller::node::Fault>()
+                .map_err(|e| {
+                    anyhow::anyhow!("controllers[{}].fault = {fault:?}: {e}", entry.name)
+                })?;
+        }
     }
     let cpus = std::thread::available_parallelism()
         .map(|n| n.get())
@@ -183,6 +220,12 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Plant(args) => roles::plant(args),
         Command::SensorNoise(args) => roles::sensor(args),
         Command::Controller(args) => roles::controller(args),
+        Command::Logger(args) => logger_cmd::logger(args),
+        Command::Swap(args) => control::swap(args),
+        Command::Tune(args) => control::tune(args),
+        Command::Push(args) => control::push(args),
+        Command::Reset(args) => control::reset(args),
+        Command::Status(args) => control::status(args),
         Command::Config(ConfigCommand::Default) => {
             print!("{}", balance_types::config::DEFAULT_TOML);
             Ok(ExitCode::SUCCESS)
@@ -200,5 +243,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Clean(args) => roles::clean(&args.domain),
         Command::Bench(args) => bench::bench(args),
         Command::BenchRing(args) => ring::ring(args),
+        Command::Gains(command) => design::gains(command),
+        Command::Surface(command) => design::surface(command),
     }
 }

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    balance_ipc::quiet_iceoryx_logs();
     let cli = balance_cli::Cli::parse();
     match balance_cli::run(cli) {
         Ok(code) => code,

@@ -53,6 +53,9 @@ pub struct ControllerArgs {
     /// A parameter, key=value (repeatable), applied after the preset.
     #[arg(long = "param", value_parser = parse_param)]
     pub params: Vec<(String, balance_types::config::ParamValue)>,
+    /// Inject a fault for robustness tests: nan-after=N, garbage-after=N or stall-after=N.
+    #[arg(long)]
+    pub fault: Option<balance_controller::node::Fault>,
     #[command(flatten)]
     pub overrides: Overrides,
 }
@@ -113,6 +116,8 @@ pub fn controller(args: ControllerArgs) -> Result<ExitCode> {
             algo: algo.clone(),
             preset: None,
             params: Default::default(),
+            restart: Default::default(),
+            fault: None,
             wait: None,
             cpu: None,
         },
@@ -130,9 +135,17 @@ pub fn controller(args: ControllerArgs) -> Result<ExitCode> {
     }
     entry.params.extend(args.params);
     let controller = balance_controller::build(&entry, &config)?;
+    let fault = match (args.fault, &entry.fault) {
+        (Some(f), _) => Some(f),
+        (None, Some(text)) => Some(
+            text.parse()
+                .map_err(|e: String| anyhow::anyhow!("controllers[{}].fault: {e}", entry.name))?,
+        ),
+        (None, None) => None,
+    };
     process_options(config.run.lock_memory, entry.cpu)?;
-    let wait = entry.wait.unwrap_or(config.run.wait);
-    balance_controller::node::run(&args.domain, args.name, controller, wait)?;
+    let wait = config.controller_wait(&entry);
+    balance_controller::node::run(&args.domain, args.name, controller, wait, fault)?;
     Ok(ExitCode::SUCCESS)
 }
 

@@ -70,6 +70,25 @@ pub fn remove_dead_nodes(domain: &Domain) -> Result<usize, IpcError> {
     Ok(removed)
 }
 
+/// iceoryx2 0.10 creates a domain's node-counter segment (`…global_mgmt` in /dev/shm) with
+/// global read-write access (0666) on purpose, for multi-user setups; our domains belong to
+/// one user, so every process that joins makes it owner-only again (SECURITY.md). The window
+/// between its creation and this call is the only time another user could open it.
+pub fn restrict_global_segments(domain: &Domain) {
+    use std::os::unix::fs::PermissionsExt;
+    let prefix = domain.file_prefix();
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with(&prefix) && name.ends_with("global_mgmt") {
+            let _ = std::fs::set_permissions(entry.path(), std::fs::Permissions::from_mode(0o600));
+        }
+    }
+}
+
 /// Every file under iceoryx2's roots whose name carries the domain's prefix.
 pub fn leftover_files(domain: &Domain) -> Vec<PathBuf> {
     let prefix = domain.file_prefix();

@@ -10,4 +10,13 @@ mod port;
 pub mod signal;
 pub mod time;
 
-pub use port::{domain_config, Graph, IpcError, Publisher, Subscriber, Waiter, Wake};
+/// Keeps iceoryx2's own log to errors: its warnings (e.g. "no config file was loaded") are
+/// not for our users, and everything it reports as an error we report too.
+pub fn quiet_iceoryx_logs() {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+}
+
+pub use port::{
+    domain_config, CallError, Client, Graph, IpcError, PendingRequest, Publisher, Server,
+    Subscriber, Waiter, Wake,
+};

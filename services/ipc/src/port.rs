@@ -59,6 +59,7 @@ impl Graph {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| err(format!("cannot join domain {domain}"))(&e))?;
+        crate::clean::restrict_global_segments(domain);
         Ok(Self {
             node,
             domain: domain.clone(),
@@ -302,6 +303,199 @@ impl Waiter {
             }
             let left = Duration::from_nanos(deadline_nanos - now).min(MAX_BLOCK);
             sub.block(left);
+        }
+    }
+}
+
+impl Graph {
+    fn request_response<Req, Resp>(
+        &self,
+        name: &str,
+    ) -> Result<
+        iceoryx2::service::port_factory::request_response::PortFactory<
+            ipc::Service,
+            Req,
+            (),
+            Resp,
+            (),
+        >,
+        IpcError,
+    >
+    where
+        Req: Debug + ZeroCopySend + Copy + Default + 'static,
+        Resp: Debug + ZeroCopySend + Copy + Default + 'static,
+    {
+        let service_name =
+            ServiceName::new(name).map_err(|e| err(format!("service name {name:?}"))(&e))?;
+        self.node
+            .service_builder(&service_name)
+            .request_response::<Req, Resp>()
+            .max_clients(services::MAX_SUBSCRIBERS)
+            .max_servers(2)
+            .max_nodes(services::MAX_SUBSCRIBERS + services::MAX_CONTROLLERS)
+            .max_active_requests_per_client(2)
+            .max_response_buffer_size(2)
+            .open_or_create()
+            .map_err(|e| {
+                err(format!(
+                    "cannot open control service {name:?} in domain {}",
+                    self.domain
+                ))(&e)
+            })
+    }
+
+    /// The server side of a control service: answers requests when polled.
+    pub fn server<Req, Resp>(&self, name: &str) -> Result<Server<Req, Resp>, IpcError>
+    where
+        Req: Debug + ZeroCopySend + Copy + Default + 'static,
+        Resp: Debug + ZeroCopySend + Copy + Default + 'static,
+    {
+        let server = self
+            .request_response::<Req, Resp>(name)?
+            .server_builder()
+            .create()
+            .map_err(|e| {
+                err(format!(
+                    "cannot serve {name:?} (is another process already serving it?)"
+                ))(&e)
+            })?;
+        Ok(Server { server })
+    }
+
+    /// The client side of a control service.
+    pub fn client<Req, Resp>(&self, name: &str) -> Result<Client<Req, Resp>, IpcError>
+    where
+        Req: Debug + ZeroCopySend + Copy + Default + 'static,
+        Resp: Debug + ZeroCopySend + Copy + Default + 'static,
+    {
+        let client = self
+            .request_response::<Req, Resp>(name)?
+            .client_builder()
+            .create()
+            .map_err(|e| err(format!("cannot call {name:?}"))(&e))?;
+        Ok(Client {
+            client,
+            name: name.to_owned(),
+        })
+    }
+}
+
+/// Answers requests; polled by its owner's loop between ticks (no thread, no lock).
+pub struct Server<Req, Resp>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    server: iceoryx2::port::server::Server<ipc::Service, Req, (), Resp, ()>,
+}
+
+impl<Req, Resp> Server<Req, Resp>
+where
+    Req: Debug + ZeroCopySend + Copy + Default + 'static,
+    Resp: Debug + ZeroCopySend + Copy + Default + 'static,
+{
+    /// Takes the next pending request, if any: the request and a handle to reply with.
+    pub fn poll(&self) -> Result<Option<PendingRequest<Req, Resp>>, IpcError> {
+        match self.server.receive() {
+            Ok(Some(active)) => Ok(Some(PendingRequest {
+                request: *active.payload(),
+                active,
+            })),
+            Ok(None) => Ok(None),
+            Err(e) => Err(err("cannot receive a request")(&e)),
+        }
+    }
+}
+
+/// A received request and the way back to its client.
+pub struct PendingRequest<Req, Resp>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    pub request: Req,
+    active: iceoryx2::active_request::ActiveRequest<ipc::Service, Req, (), Resp, ()>,
+}
+
+impl<Req, Resp> PendingRequest<Req, Resp>
+where
+    Req: Debug + ZeroCopySend + Copy + Default + 'static,
+    Resp: Debug + ZeroCopySend + Copy + Default + 'static,
+{
+    /// Sends the reply (the client may have gone; that is not an error of ours).
+    pub fn reply(self, response: Resp) {
+        let _ = self.active.send_copy(response);
+    }
+}
+
+/// Sends requests and waits for their reply.
+pub struct Client<Req, Resp>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    client: iceoryx2::port::client::Client<ipc::Service, Req, (), Resp, ()>,
+    name: String,
+}
+
+/// Why a request got no answer.
+#[derive(Debug, thiserror::Error)]
+pub enum CallError {
+    #[error("nobody serves {service:?} in domain {domain}; is the graph running? (`balance doctor --domain {domain}` lists its processes)")]
+    NoServer { service: String, domain: String },
+    #[error("{service:?} did not answer within {timeout_ms} ms")]
+    Timeout { service: String, timeout_ms: u64 },
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+}
+
+impl<Req, Resp> Client<Req, Resp>
+where
+    Req: Debug + ZeroCopySend + Copy + Default + 'static,
+    Resp: Debug + ZeroCopySend + Copy + Default + 'static,
+{
+    /// Sends `request` and waits up to `timeout` for the reply.
+    pub fn call(
+        &self,
+        request: Req,
+        domain: &Domain,
+        timeout: Duration,
+    ) -> Result<Resp, CallError> {
+        let start = now_nanos();
+        let limit = timeout.as_nanos() as u64;
+        // A server that exists but is not yet connected to this new client shows up after
+        // its next poll; retry the send until a connection exists or the time is up.
+        let pending = loop {
+            let pending = self
+                .client
+                .send_copy(request)
+                .map_err(|e| err(format!("cannot send to {:?}", self.name))(&e))?;
+            if pending.number_of_server_connections() > 0 {
+                break pending;
+            }
+            if now_nanos() - start > limit.min(500_000_000) {
+                return Err(CallError::NoServer {
+                    service: self.name.clone(),
+                    domain: domain.to_string(),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        loop {
+            match pending.receive() {
+                Ok(Some(reply)) => return Ok(*reply.payload()),
+                Ok(None) => {}
+                Err(e) => {
+                    return Err(err(format!("cannot receive from {:?}", self.name))(&e).into())
+                }
+            }
+            if now_nanos() - start > limit {
+                return Err(CallError::Timeout {
+                    service: self.name.clone(),
+                    timeout_ms: timeout.as_millis() as u64,
+                });
+            }
+            std::thread::sleep(Duration::from_micros(200));
         }
     }
 }

@@ -6,7 +6,9 @@
 //! [`node`] is the process loop around it in lockstep or realtime mode; [`stats`] holds the
 //! run's counters, latency histogram and summary.
 
+pub mod authority;
 pub mod node;
+pub mod roster;
 pub mod sim;
 pub mod stats;
 

@@ -1,12 +1,16 @@
 //! The plant process loop. One tick `k`:
 //!
-//! 1. apply the pushes due at `t_k`, publish state `k` (true state, the torque applied over
-//!    the previous tick, the active controller, flags);
+//! 1. answer control requests (swap, push, reset, status) — so every change happens at a
+//!    tick boundary; apply the pushes due at `t_k`; publish state `k` (true state, the torque
+//!    applied over the previous tick, the active controller, flags);
 //! 2. wait for the active controller's command for `k` — lockstep: until it comes (re-sending
-//!    the state every 50 ms in case a sample was lost, and giving up after
-//!    `command_timeout_ms`); realtime: until `deadline_fraction` of the tick has passed;
-//! 3. validate it (a garbage command is counted and never integrated), saturate it, or hold
-//!    the last good command and count a deadline miss;
+//!    the state every 50 ms in case a sample was lost, giving up after `command_timeout_ms`,
+//!    and failing over at once if the controller's process is gone); realtime: until
+//!    `deadline_fraction` of the tick has passed. Every other command received on the way
+//!    updates the roster of live controllers;
+//! 3. validate it (a garbage command is counted, never integrated, and makes the watchdog
+//!    fail over), saturate it, blend it if a bumpless swap is under way — or hold the last
+//!    applied torque and count a deadline miss (`watchdog_ticks` in a row fail over);
 //! 4. integrate one tick; in realtime, sleep until the next tick's absolute start time.
 //!
 //! Tick 0 waits up to `startup_timeout_ms` in both modes, while the other processes start;
@@ -16,17 +20,27 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use balance_ipc::{signal, time, Graph, IpcError, Waiter, Wake};
+use balance_ipc::{signal, time, Graph, IpcError, Publisher, Server, Subscriber, Waiter, Wake};
 use balance_types::config::{Mode, WaitStrategy};
+use balance_types::control::{ControlReply, ControlRequest, RequestKind, Transition};
 use balance_types::model::ix;
-use balance_types::msg::flags;
-use balance_types::{services, Command, Config, Domain, PlantState};
+use balance_types::msg::{flags, Invalid};
+use balance_types::{
+    services, Command, Config, ControllerName, Domain, Event, EventKind, PlantState,
+};
+use serde_json::json;
 
+use crate::authority::{Authority, SwapReason};
+use crate::roster::{Recorded, Roster};
 use crate::sim::Sim;
 use crate::stats::{LatencyHistogram, PlantSummary};
 
 /// Lockstep: how often the plant re-sends the state it is waiting on.
 const RETRANSMIT_NANOS: u64 = 50_000_000;
+/// Lockstep: after this long without the active command, check that its process lives.
+const LIVENESS_CHECK_NANOS: u64 = 20_000_000;
+/// At most one deadline-miss (or rejected-command) event per this much simulated time.
+const EVENT_INTERVAL_NANOS: u64 = 100_000_000;
 
 #[derive(Debug, Default, Clone)]
 pub struct PlantOptions {
@@ -67,6 +81,354 @@ struct Row {
     applied_torque_nm: f64,
 }
 
+/// The plant's ports.
+struct Ports {
+    states: Publisher<PlantState>,
+    commands: Subscriber<Command>,
+    events: Publisher<Event>,
+    control: Server<ControlRequest, ControlReply>,
+}
+
+/// Counters of a run.
+#[derive(Debug, Default, Clone, Copy)]
+struct Counters {
+    misses: u64,
+    rejected: u64,
+    saturated: u64,
+    roster_full: u64,
+    requests: u64,
+    refused_requests: u64,
+    impostors: u64,
+}
+
+/// Everything the loop decides with, apart from the ports.
+struct Plant<'c> {
+    config: &'c Config,
+    mode: Mode,
+    tick_nanos: u64,
+    reject_above_nm: f64,
+    sim: Sim,
+    authority: Authority,
+    roster: Roster,
+    counters: Counters,
+    /// Torque applied over the previous tick [N·m].
+    applied_nm: f64,
+    pending_flags: u32,
+    last_miss_event: Option<u64>,
+    last_reject_event: Option<u64>,
+    fall_reported: bool,
+    /// A swap requested for a later tick: (controller, transition, tick).
+    scheduled_swap: Option<(ControllerName, Transition, u64)>,
+}
+
+impl<'c> Plant<'c> {
+    fn sim_nanos(&self, k: u64) -> u64 {
+        k * self.tick_nanos
+    }
+
+    fn emit(
+        &self,
+        ports: &Ports,
+        kind: EventKind,
+        k: u64,
+        text: &str,
+        fill: impl FnOnce(&mut Event),
+    ) {
+        let mut e = Event::new(kind, k, self.sim_nanos(k), text);
+        fill(&mut e);
+        // Events are a report, not the loop: a failed send must not stop the plant.
+        let _ = ports.events.send(e);
+    }
+
+    /// Receives every waiting command; returns the active controller's command for `k`.
+    fn drain_commands(&mut self, ports: &Ports, k: u64) -> Option<Result<f64, Invalid>> {
+        let active = self.authority.active();
+        loop {
+            let c = match ports.commands.try_recv() {
+                Ok(Some(c)) => c,
+                Ok(None) | Err(_) => return None,
+            };
+            // A command for a tick not yet published is garbage (or a forgery), whatever its
+            // torque; one from the past is merely late and only updates the roster.
+            let checked = match c.validate(self.reject_above_nm) {
+                Ok(()) if c.seq > k => Err(Invalid::OutOfRange),
+                other => other,
+            };
+            if let Err(why) = checked {
+                self.counters.rejected += 1;
+                let due = self
+                    .last_reject_event
+                    .is_none_or(|t| self.sim_nanos(k) >= t + EVENT_INTERVAL_NANOS);
+                if due {
+                    self.last_reject_event = Some(self.sim_nanos(k));
+                    let text = format!(
+                        "rejected a command from {} for tick {}: {why}",
+                        c.controller, c.seq
+                    );
+                    self.emit(ports, EventKind::Rejected, k, &text, |e| {
+                        e.controller = c.controller
+                    });
+                }
+                if c.controller == active && c.controller.is_valid() {
+                    return Some(Err(why));
+                }
+                continue;
+            }
+            match self.roster.record(&c, process_exists) {
+                Recorded::Joined => {
+                    let text = format!("controller {} (pid {}) joined", c.controller, c.pid);
+                    self.emit(ports, EventKind::Joined, k, &text, |e| {
+                        e.controller = c.controller
+                    });
+                }
+                Recorded::Full => self.counters.roster_full += 1,
+                Recorded::Impostor => {
+                    self.counters.rejected += 1;
+                    self.counters.impostors += 1;
+                    continue;
+                }
+                Recorded::Known => {}
+            }
+            if c.seq == k && c.controller == active {
+                return Some(Ok(c.torque_nm));
+            }
+        }
+    }
+
+    /// Switches to the fallback (or keeps a late but live controller, or zero torque) and
+    /// reports it. `active_usable` is false when the active controller is dead or sent
+    /// garbage.
+    fn fail_over(&mut self, ports: &Ports, k: u64, why: &str, active_usable: bool) {
+        let from = self.authority.active();
+        let fallback_alive = self.authority.fallback().is_some_and(|f| {
+            self.roster.alive(&f, k) && self.roster.get(&f).is_some_and(|e| process_exists(e.pid))
+        });
+        let from_last = self.roster.get(&from).map(|e| e.last_seq);
+        let to = self.authority.fail_over(k, fallback_alive, active_usable);
+        if to != from {
+            self.authority.note_swap(from_last, None);
+        }
+        let text = if to == from {
+            format!("watchdog: {from} {why}; no live fallback, keeping it")
+        } else {
+            format!("watchdog: {from} {why}; now {to}")
+        };
+        self.emit(ports, EventKind::Watchdog, k, &text, |e| {
+            e.controller = to;
+            e.previous = from;
+        });
+    }
+
+    /// Answers one control request at the boundary before tick `k`.
+    fn handle(
+        &mut self,
+        request: &ControlRequest,
+        k: u64,
+    ) -> (ControlReply, Option<(EventKind, String, f64)>) {
+        let Some(kind) = RequestKind::from_u32(request.kind) else {
+            return (
+                ControlReply::error(&format!(
+                    "unknown request kind {}; this plant serves status, swap, push and reset",
+                    request.kind
+                )),
+                None,
+            );
+        };
+        match kind {
+            RequestKind::Status => (
+                ControlReply::new(true, &self.status_json(k).to_string()),
+                None,
+            ),
+            RequestKind::Swap => {
+                let to = request.controller;
+                let Some(transition) = Transition::from_u32(request.transition) else {
+                    return (
+                        ControlReply::error(&format!(
+                            "unknown transition {}; use bumpless or hard",
+                            request.transition
+                        )),
+                        None,
+                    );
+                };
+                if request.at_tick > k {
+                    if !to.is_valid() {
+                        return (
+                            ControlReply::error(
+                                "the controller name of the request is not a valid name",
+                            ),
+                            None,
+                        );
+                    }
+                    self.scheduled_swap = Some((to, transition, request.at_tick));
+                    let reply = json!({ "scheduled": { "to": to.as_str(), "tick": request.at_tick, "transition": transition.name() } });
+                    return (ControlReply::new(true, &reply.to_string()), None);
+                }
+                match self.try_swap(to, transition, k) {
+                    Ok(from) => {
+                        let text =
+                            format!("swap {from} -> {to} ({}) at tick {k}", transition.name());
+                        let reply = json!({ "swapped": { "from": from.as_str(), "to": to.as_str(), "tick": k, "transition": transition.name() } });
+                        (
+                            ControlReply::new(true, &reply.to_string()),
+                            Some((EventKind::Swap, text, 0.0)),
+                        )
+                    }
+                    Err(why) => (ControlReply::error(&why), None),
+                }
+            }
+            RequestKind::Push => {
+                let impulse = request.value;
+                if !(impulse.is_finite() && impulse.abs() <= 10.0) {
+                    return (ControlReply::error(&format!("impulse {impulse} N·s is out of range; give a finite value within ±10 N·s (0.05 is a firm push)")), None);
+                }
+                self.sim.push(impulse);
+                self.pending_flags |= flags::PUSHED;
+                let reply = json!({ "pushed": { "impulse_ns": impulse, "tick": k } });
+                (
+                    ControlReply::new(true, &reply.to_string()),
+                    Some((
+                        EventKind::Push,
+                        format!("push {impulse} N·s at tick {k}"),
+                        impulse,
+                    )),
+                )
+            }
+            RequestKind::Reset => {
+                let pitch = request.value;
+                if !(pitch.is_finite() && pitch.abs() < std::f64::consts::FRAC_PI_2) {
+                    return (
+                        ControlReply::error(&format!(
+                            "pitch {pitch} rad is out of range; give a value within (-pi/2, pi/2)"
+                        )),
+                        None,
+                    );
+                }
+                self.sim.reset(pitch);
+                self.applied_nm = 0.0;
+                self.fall_reported = false;
+                self.pending_flags |= flags::RESET;
+                let reply = json!({ "reset": { "pitch_rad": pitch, "tick": k } });
+                (
+                    ControlReply::new(true, &reply.to_string()),
+                    Some((
+                        EventKind::Reset,
+                        format!("reset to pitch {pitch} rad at tick {k}"),
+                        pitch,
+                    )),
+                )
+            }
+            RequestKind::Tune | RequestKind::Params => (
+                ControlReply::error(
+                    "tune and params go to a controller (balance/control/<name>), not to the plant",
+                ),
+                None,
+            ),
+        }
+    }
+
+    /// Swaps to `to` at the boundary before tick `k` if it can take over; returns the
+    /// previous controller, or why not (nothing changed then).
+    fn try_swap(
+        &mut self,
+        to: ControllerName,
+        transition: Transition,
+        k: u64,
+    ) -> Result<ControllerName, String> {
+        let running = self.running_names(k);
+        if !to.is_valid() || !self.roster.alive(&to, k) {
+            return Err(format!(
+                "controller {:?} is not running; running: {running}",
+                to.as_str()
+            ));
+        }
+        if to == self.authority.active() {
+            return Err(format!("controller {to} is already active"));
+        }
+        // It must have answered one of the last two ticks: a shadow controller's command for
+        // the tick just ended may still be on its way.
+        let last = self.roster.get(&to).map(|e| e.last_seq).unwrap_or(0);
+        if k > 1 && last + 2 < k {
+            return Err(format!(
+                "controller {to} has not produced a command for tick {} (its last is for tick {last}); try again",
+                k - 1
+            ));
+        }
+        let from = self.authority.active();
+        let from_last = self.roster.get(&from).map(|e| e.last_seq);
+        self.authority.swap(to, transition, k, SwapReason::Request);
+        self.authority.note_swap(from_last, None);
+        Ok(from)
+    }
+
+    fn running_names(&self, k: u64) -> String {
+        let names: Vec<String> = self
+            .roster
+            .entries()
+            .into_iter()
+            .filter(|e| self.roster.alive(&e.name, k))
+            .map(|e| e.name.to_string())
+            .collect();
+        if names.is_empty() {
+            "none".into()
+        } else {
+            names.join(", ")
+        }
+    }
+
+    fn status_json(&self, k: u64) -> serde_json::Value {
+        let s = self.sim.state();
+        let controllers: Vec<_> = self
+            .roster
+            .entries()
+            .into_iter()
+            .map(|e| {
+                json!({
+                    "name": e.name.as_str(),
+                    "pid": e.pid,
+                    "alive": self.roster.alive(&e.name, k),
+                    "active": e.name == self.authority.active(),
+                    "last_tick": e.last_seq,
+                    "last_torque_nm": e.last_torque_nm,
+                })
+            })
+            .collect();
+        let last_swap = self.authority.last_swap().map(|s| {
+            json!({
+                "tick": s.tick, "from": s.from.as_str(), "to": s.to.as_str(), "transition": s.transition,
+                "reason": s.reason, "torque_step_nm": s.torque_step_nm,
+                "latency_us": s.latency_us, "from_last_tick": s.from_last_tick,
+            })
+        });
+        json!({
+            "ticks": k,
+            "sim_time_s": k as f64 * self.tick_nanos as f64 * 1e-9,
+            "mode": self.mode.to_string(),
+            "rate_hz": self.config.run.rate_hz,
+            "active_controller": self.authority.active().as_str(),
+            "fallback_controller": self.authority.fallback().map(|f| f.as_str().to_owned()),
+            "deadline_misses": self.counters.misses,
+            "rejected_commands": self.counters.rejected,
+            "impostor_commands": self.counters.impostors,
+            "roster_full_commands": self.counters.roster_full,
+            "saturated_ticks": self.counters.saturated,
+            "watchdog_events": self.authority.watchdog_events(),
+            "last_swap": last_swap,
+            "fell": self.sim.fallen_at_tick().is_some(),
+            "pitch_rad": s[ix::PITCH],
+            "x_m": s[ix::X],
+            "applied_torque_nm": self.applied_nm,
+            "plant": { "pid": std::process::id() },
+            "controllers": controllers,
+        })
+    }
+}
+
+/// Whether the process `pid` still exists (signal 0 probes without delivering anything).
+fn process_exists(pid: u32) -> bool {
+    // SAFETY: kill with signal 0 only checks permissions and existence.
+    pid != 0 && unsafe { libc::kill(pid as libc::pid_t, 0) } == 0
+}
+
 /// Runs the plant until the configured duration ends or a stop request arrives.
 pub fn run(
     config: &Config,
@@ -74,8 +436,12 @@ pub fn run(
     opts: &PlantOptions,
 ) -> Result<PlantSummary, PlantError> {
     let graph = Graph::join(domain, "plant")?;
-    let states = graph.publisher::<PlantState>(services::STATE, services::STATE_READY)?;
-    let commands = graph.subscriber::<Command>(services::COMMAND, Some(services::COMMAND_READY))?;
+    let ports = Ports {
+        states: graph.publisher::<PlantState>(services::STATE, services::STATE_READY)?,
+        commands: graph.subscriber::<Command>(services::COMMAND, Some(services::COMMAND_READY))?,
+        events: graph.publisher::<Event>(services::EVENTS, services::EVENTS_READY)?,
+        control: graph.server::<ControlRequest, ControlReply>(services::CONTROL)?,
+    };
     let wait = config.plant_wait();
     let waiter = Waiter::new(wait);
     time::set_low_timer_slack();
@@ -84,25 +450,43 @@ pub fn run(
     let tick_nanos = config.tick_nanos();
     let tick_secs = tick_nanos as f64 * 1e-9;
     let total_ticks = config.total_ticks();
-    let active = config.plant.active_controller;
-    let reject_above_nm = config.plant.max_torque_nm * config.plant.reject_torque_factor;
     let deadline_nanos = (config.plant.deadline_fraction * tick_nanos as f64) as u64;
     let pacing_spin_nanos = match wait.strategy {
         WaitStrategy::Event => 0,
         WaitStrategy::Hybrid => (wait.spin_us as u64 * 1_000).min(tick_nanos / 2),
         WaitStrategy::Spin => tick_nanos,
     };
+    let ticks_of = |ms: f64| (ms * 1e6 / tick_nanos as f64).round() as u64;
+    let mut plant = Plant {
+        config,
+        mode,
+        tick_nanos,
+        reject_above_nm: config.plant.max_torque_nm * config.plant.reject_torque_factor,
+        sim: Sim::new(config),
+        authority: Authority::new(
+            config.plant.active_controller,
+            config.plant.fallback_controller,
+            config.plant.watchdog_ticks,
+            ticks_of(config.plant.transition_ms),
+        ),
+        roster: Roster::new(
+            ticks_of(config.plant.liveness_ms).max(config.plant.watchdog_ticks as u64 + 1),
+        ),
+        counters: Counters::default(),
+        applied_nm: 0.0,
+        pending_flags: 0,
+        last_miss_event: None,
+        last_reject_event: None,
+        fall_reported: false,
+        scheduled_swap: None,
+    };
 
-    let mut sim = Sim::new(config);
     let mut trajectory: Vec<Row> = match (&opts.trajectory, total_ticks) {
         (Some(_), Some(n)) => Vec::with_capacity(n as usize + 1),
         _ => Vec::new(),
     };
     let mut latency = LatencyHistogram::default();
-    let (mut misses, mut rejected, mut saturated) = (0u64, 0u64, 0u64);
     let (mut max_abs_pitch, mut sum_sq_pitch) = (0.0f64, 0.0f64);
-    let mut applied_nm = 0.0;
-    let mut held_nm = 0.0;
     let wall_start = time::now_nanos();
     let cpu_start = time::process_cpu_nanos();
     let mut clock_start = wall_start;
@@ -110,17 +494,84 @@ pub fn run(
     let mut k: u64 = 0;
 
     loop {
+        while let Ok(Some(pending)) = ports.control.poll() {
+            // Take in the commands still queued, so the roster is current for this request.
+            let _ = plant.drain_commands(&ports, k);
+            plant.counters.requests += 1;
+            let (reply, event) = plant.handle(&pending.request, k);
+            if !reply.is_ok() {
+                plant.counters.refused_requests += 1;
+            }
+            pending.reply(reply);
+            if let Some((kind, text, value)) = event {
+                let (to, from) = (
+                    plant.authority.active(),
+                    plant.authority.last_swap().map(|s| s.from),
+                );
+                plant.emit(&ports, kind, k, &text, |e| {
+                    e.value = value;
+                    if kind == EventKind::Swap {
+                        e.controller = to;
+                        e.previous = from.unwrap_or(ControllerName::NONE);
+                    }
+                });
+            }
+        }
+        if let Some((to, transition, at)) = plant.scheduled_swap.filter(|(_, _, at)| *at <= k) {
+            plant.scheduled_swap = None;
+            let _ = plant.drain_commands(&ports, k);
+            match plant.try_swap(to, transition, k) {
+                Ok(from) => {
+                    let text = format!(
+                        "swap {from} -> {to} ({}) at tick {k}, scheduled for tick {at}",
+                        transition.name()
+                    );
+                    plant.emit(&ports, EventKind::Swap, k, &text, |e| {
+                        e.controller = to;
+                        e.previous = from;
+                    });
+                }
+                Err(why) => {
+                    let text = format!("scheduled swap to {to} at tick {at} refused: {why}");
+                    plant.emit(&ports, EventKind::Swap, k, &text, |e| e.controller = to);
+                }
+            }
+        }
+        plant.roster.expire(k, |e| {
+            let text = format!(
+                "controller {} (pid {}) left: nothing since tick {}",
+                e.name, e.pid, e.last_seq
+            );
+            let _ = ports
+                .events
+                .send(Event::new(EventKind::Left, k, k * tick_nanos, &text));
+        });
+
         let stopping = signal::stop_requested();
         let last = stopping || total_ticks == Some(k);
         let t_secs = k as f64 * tick_secs;
-        let mut tick_flags = if last { flags::FINAL } else { 0 };
-        if !last && sim.apply_due_pushes(t_secs) != 0.0 {
+        let mut tick_flags = std::mem::take(&mut plant.pending_flags);
+        if last {
+            tick_flags |= flags::FINAL;
+        }
+        if !last && plant.sim.apply_due_pushes(t_secs) != 0.0 {
             tick_flags |= flags::PUSHED;
         }
-        if sim.fallen_at_tick().is_some() {
+        if plant.sim.fallen_at_tick().is_some() {
             tick_flags |= flags::FALLEN;
+            if !plant.fall_reported {
+                plant.fall_reported = true;
+                plant.emit(
+                    &ports,
+                    EventKind::Fall,
+                    k,
+                    &format!("the robot fell at t = {t_secs:.3} s"),
+                    |_| {},
+                );
+            }
         }
-        let s = *sim.state();
+        let s = *plant.sim.state();
+        let active = plant.authority.active();
         let state = PlantState {
             seq: k,
             sim_time_nanos: k * tick_nanos,
@@ -129,7 +580,7 @@ pub fn run(
             v_mps: s[ix::V],
             pitch_rad: s[ix::PITCH],
             pitch_rate_radps: s[ix::PITCH_RATE],
-            applied_torque_nm: applied_nm,
+            applied_torque_nm: plant.applied_nm,
             active,
             flags: tick_flags,
             _reserved: 0,
@@ -139,68 +590,103 @@ pub fn run(
                 seq: k,
                 sim_time_s: t_secs,
                 state: s,
-                applied_torque_nm: applied_nm,
+                applied_torque_nm: plant.applied_nm,
             });
         }
         max_abs_pitch = max_abs_pitch.max(s[ix::PITCH].abs());
         sum_sq_pitch += s[ix::PITCH] * s[ix::PITCH];
-        states.send(state)?;
+        ports.states.send(state)?;
         let published = time::now_nanos();
         if last {
             break;
         }
 
-        let deadline = if k == 0 {
-            published + config.plant.startup_timeout_ms as u64 * 1_000_000
+        // With no active controller there is nothing to wait for: zero torque.
+        let command = if active.is_none() {
+            Some(Ok(0.0))
         } else {
-            match mode {
-                Mode::Lockstep => published + config.plant.command_timeout_ms as u64 * 1_000_000,
-                Mode::Realtime => clock_start + k * tick_nanos + deadline_nanos,
-            }
-        };
-        let mut poll = || loop {
-            match commands.try_recv() {
-                Ok(Some(c)) => {
-                    if c.validate(reject_above_nm).is_err() {
-                        rejected += 1;
-                    } else if c.seq == k && c.controller == active {
-                        return Some(c.torque_nm);
+            let deadline = if k == 0 {
+                published + config.plant.startup_timeout_ms as u64 * 1_000_000
+            } else {
+                match mode {
+                    Mode::Lockstep => {
+                        published + config.plant.command_timeout_ms as u64 * 1_000_000
+                    }
+                    Mode::Realtime => clock_start + k * tick_nanos + deadline_nanos,
+                }
+            };
+            let mut command = None;
+            let mut retransmit_at = published + RETRANSMIT_NANOS;
+            let mut liveness_at = published + LIVENESS_CHECK_NANOS;
+            loop {
+                let until = if mode == Mode::Lockstep || k == 0 {
+                    deadline.min(retransmit_at).min(liveness_at)
+                } else {
+                    deadline
+                };
+                match waiter.wait(&ports.commands, until, || plant.drain_commands(&ports, k)) {
+                    Wake::Ready(c) => {
+                        command = Some(c);
+                        break;
+                    }
+                    Wake::Stop => break,
+                    Wake::Timeout => {
+                        let now = time::now_nanos();
+                        if now >= deadline {
+                            break;
+                        }
+                        if now >= liveness_at {
+                            liveness_at = now + LIVENESS_CHECK_NANOS;
+                            let pid = plant.roster.get(&active).map(|e| e.pid).unwrap_or(0);
+                            if k > 0 && pid != 0 && !process_exists(pid) {
+                                command = Some(Err(Invalid::OutOfRange));
+                                plant.fail_over(
+                                    &ports,
+                                    k,
+                                    &format!("process {pid} is gone"),
+                                    false,
+                                );
+                                break;
+                            }
+                        }
+                        if now >= retransmit_at {
+                            ports.states.send(state)?;
+                            retransmit_at = now + RETRANSMIT_NANOS;
+                        }
                     }
                 }
-                Ok(None) | Err(_) => return None,
             }
+            command
         };
-        let mut command = None;
-        let mut retransmit_at = published + RETRANSMIT_NANOS;
-        loop {
-            let until = if mode == Mode::Lockstep || k == 0 {
-                deadline.min(retransmit_at)
-            } else {
-                deadline
-            };
-            match waiter.wait(&commands, until, &mut poll) {
-                Wake::Ready(torque) => {
-                    command = Some(torque);
-                    break;
-                }
-                Wake::Stop => break,
-                Wake::Timeout if time::now_nanos() >= deadline => break,
-                Wake::Timeout => {
-                    states.send(state)?;
-                    retransmit_at += RETRANSMIT_NANOS;
-                }
-            }
-        }
         let received = time::now_nanos();
         let torque_nm = match command {
-            Some(requested) => {
-                latency.record(received - published);
-                let t = sim.saturate(requested);
-                if t != requested {
-                    saturated += 1;
+            Some(Ok(requested)) => {
+                if !active.is_none() {
+                    latency.record(received - published);
+                    if plant.authority.last_swap().is_some_and(|s| s.tick == k) {
+                        plant
+                            .authority
+                            .note_swap(None, Some((received - published) as f64 / 1e3));
+                    }
                 }
-                held_nm = t;
-                t
+                let t = plant.sim.saturate(requested);
+                if t != requested {
+                    plant.counters.saturated += 1;
+                }
+                plant.authority.on_command(k, t, plant.applied_nm)
+            }
+            Some(Err(why)) => {
+                // Garbage from the active controller: never integrated; hold, and fail over
+                // (unless the liveness check above already did).
+                if plant.authority.active() == active {
+                    plant.fail_over(
+                        &ports,
+                        k,
+                        &format!("sent an invalid command ({why})"),
+                        false,
+                    );
+                }
+                plant.applied_nm
             }
             None if k == 0 && !signal::stop_requested() => {
                 return Err(PlantError::NoController {
@@ -211,12 +697,39 @@ pub fn run(
             }
             None => {
                 if !signal::stop_requested() {
-                    misses += 1;
+                    plant.counters.misses += 1;
+                    let now_sim = plant.sim_nanos(k);
+                    if plant
+                        .last_miss_event
+                        .is_none_or(|t| now_sim >= t + EVENT_INTERVAL_NANOS)
+                    {
+                        plant.last_miss_event = Some(now_sim);
+                        let text = format!(
+                            "{active} missed the deadline of tick {k} ({} misses so far)",
+                            plant.counters.misses
+                        );
+                        let misses = plant.counters.misses as f64;
+                        plant.emit(&ports, EventKind::DeadlineMiss, k, &text, |e| {
+                            e.controller = active;
+                            e.value = misses;
+                        });
+                    }
+                    // A miss costs a liveness probe (one system call); a dead controller is
+                    // replaced at once rather than after `watchdog_ticks` misses.
+                    let pid = plant.roster.get(&active).map(|e| e.pid).unwrap_or(0);
+                    let alive = pid == 0 || process_exists(pid);
+                    if !alive {
+                        plant.fail_over(&ports, k, &format!("process {pid} is gone"), false);
+                    } else if plant.authority.on_miss() {
+                        let why =
+                            format!("missed {} deadlines in a row", config.plant.watchdog_ticks);
+                        plant.fail_over(&ports, k, &why, true);
+                    }
                 }
-                held_nm
+                plant.applied_nm
             }
         };
-        applied_nm = sim.step(k, torque_nm);
+        plant.applied_nm = plant.sim.step(k, torque_nm);
         if k == 0 {
             clock_start = received;
         }
@@ -227,17 +740,20 @@ pub fn run(
         if opts.progress && received - last_report >= 1_000_000_000 {
             last_report = received;
             eprintln!(
-                "plant: t = {:.1} s, tick {k}, pitch = {:+.4} rad, misses = {misses}, rejected = {rejected}",
+                "plant: t = {:.1} s, tick {k}, pitch = {:+.4} rad, active {}, misses = {}, rejected = {}",
                 k as f64 * tick_secs,
-                sim.state()[ix::PITCH]
+                plant.sim.state()[ix::PITCH],
+                plant.authority.active(),
+                plant.counters.misses,
+                plant.counters.rejected
             );
         }
     }
 
     let wall_nanos = time::now_nanos() - wall_start;
     let ticks = k;
-    let fell_at = sim.fallen_at_tick();
-    let final_state = *sim.state();
+    let fell_at = plant.sim.fallen_at_tick();
+    let final_state = *plant.sim.state();
     let summary = PlantSummary {
         ticks,
         sim_time_s: ticks as f64 * tick_secs,
@@ -249,10 +765,14 @@ pub fn run(
         final_pitch_rad: final_state[ix::PITCH],
         rms_pitch_rad: (sum_sq_pitch / (ticks + 1) as f64).sqrt(),
         final_x_m: final_state[ix::X],
-        deadline_misses: misses,
-        rejected_commands: rejected,
-        saturated_ticks: saturated,
-        active_controller: active.as_str().into(),
+        deadline_misses: plant.counters.misses,
+        rejected_commands: plant.counters.rejected,
+        saturated_ticks: plant.counters.saturated,
+        active_controller: plant.authority.active().as_str().into(),
+        watchdog_events: plant.authority.watchdog_events(),
+        last_swap: plant.authority.last_swap(),
+        control_requests: plant.counters.requests,
+        refused_requests: plant.counters.refused_requests,
         latency: latency.summary(),
         plant_cpu_share: (time::process_cpu_nanos() - cpu_start) as f64 / wall_nanos.max(1) as f64,
         wall_time_s: wall_nanos as f64 * 1e-9,

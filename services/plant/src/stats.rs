@@ -86,7 +86,15 @@ pub struct PlantSummary {
     pub rejected_commands: u64,
     /// Ticks whose applied torque hit the motor limit.
     pub saturated_ticks: u64,
+    /// The controller active at the end (after any swaps and watchdog fail-overs).
     pub active_controller: String,
+    /// How often the watchdog replaced the active controller.
+    pub watchdog_events: u64,
+    /// The last swap of the run (requested or by the watchdog), as `balance status` shows it.
+    pub last_swap: Option<crate::authority::SwapRecord>,
+    /// Control-plane requests answered, and how many of them were refused.
+    pub control_requests: u64,
+    pub refused_requests: u64,
     /// Loop latency percentiles (state published → active command received).
     pub latency: Option<LatencySummary>,
     /// CPU time the plant process used, as a share of one core over the run's wall time.

@@ -1,0 +1,174 @@
+//! The plant's view of which controllers exist: every valid command updates its sender's
+//! entry; an entry that has sent nothing for `liveness_ticks` ticks is gone. Fixed capacity
+//! (one slot per possible publisher), so the tick loop never allocates for it.
+
+use balance_types::services::MAX_CONTROLLERS;
+use balance_types::{Command, ControllerName};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Entry {
+    pub name: ControllerName,
+    pub pid: u32,
+    /// The tick of the newest command received from it.
+    pub last_seq: u64,
+    /// That command's torque [N·m], as requested.
+    pub last_torque_nm: f64,
+}
+
+/// What recording a command changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Recorded {
+    Known,
+    Joined,
+    /// Every slot is taken: the command is counted and otherwise ignored.
+    Full,
+    /// Another live process already holds this name: the command is an impostor's.
+    Impostor,
+}
+
+#[derive(Debug, Clone)]
+pub struct Roster {
+    entries: [Option<Entry>; MAX_CONTROLLERS],
+    liveness_ticks: u64,
+}
+
+impl Roster {
+    pub fn new(liveness_ticks: u64) -> Self {
+        Self {
+            entries: [None; MAX_CONTROLLERS],
+            liveness_ticks: liveness_ticks.max(1),
+        }
+    }
+
+    /// Notes a valid command. A name that reappears with another pid takes over its entry
+    /// if the old process is gone (a restart); while it lives, the newcomer is an impostor.
+    pub fn record(&mut self, c: &Command, process_exists: impl Fn(u32) -> bool) -> Recorded {
+        if let Some(e) = self
+            .entries
+            .iter_mut()
+            .flatten()
+            .find(|e| e.name == c.controller)
+        {
+            if e.pid != c.pid && process_exists(e.pid) {
+                return Recorded::Impostor;
+            }
+            e.pid = c.pid;
+            e.last_seq = e.last_seq.max(c.seq);
+            if e.last_seq == c.seq {
+                e.last_torque_nm = c.torque_nm;
+            }
+            return Recorded::Known;
+        }
+        match self.entries.iter_mut().find(|e| e.is_none()) {
+            Some(slot) => {
+                *slot = Some(Entry {
+                    name: c.controller,
+                    pid: c.pid,
+                    last_seq: c.seq,
+                    last_torque_nm: c.torque_nm,
+                });
+                Recorded::Joined
+            }
+            None => Recorded::Full,
+        }
+    }
+
+    pub fn get(&self, name: &ControllerName) -> Option<&Entry> {
+        self.entries.iter().flatten().find(|e| &e.name == name)
+    }
+
+    /// Whether `name` has answered recently enough, seen from tick `now`.
+    pub fn alive(&self, name: &ControllerName, now: u64) -> bool {
+        self.get(name)
+            .is_some_and(|e| e.last_seq + self.liveness_ticks >= now)
+    }
+
+    /// Removes the entries silent for longer than the liveness window; calls `left` for each.
+    pub fn expire(&mut self, now: u64, mut left: impl FnMut(&Entry)) {
+        for slot in self.entries.iter_mut() {
+            if let Some(e) = slot {
+                if e.last_seq + self.liveness_ticks < now {
+                    left(e);
+                    *slot = None;
+                }
+            }
+        }
+    }
+
+    /// Live entries, sorted by name (for status).
+    pub fn entries(&self) -> Vec<Entry> {
+        let mut v: Vec<Entry> = self.entries.iter().flatten().copied().collect();
+        v.sort_by_key(|e| e.name);
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cmd(name: &str, seq: u64) -> Command {
+        Command {
+            seq,
+            torque_nm: seq as f64,
+            controller: ControllerName::new(name).unwrap(),
+            pid: 7,
+            _reserved: 0,
+        }
+    }
+
+    #[test]
+    fn join_track_expire_and_capacity() {
+        let mut r = Roster::new(10);
+        let alive = |_| true;
+        assert_eq!(r.record(&cmd("a", 1), alive), Recorded::Joined);
+        assert_eq!(r.record(&cmd("a", 2), alive), Recorded::Known);
+        assert_eq!(
+            r.record(&cmd("a", 1), alive),
+            Recorded::Known,
+            "an old repeat"
+        );
+        let impostor = Command {
+            pid: 8,
+            ..cmd("a", 3)
+        };
+        assert_eq!(
+            r.record(&impostor, alive),
+            Recorded::Impostor,
+            "the first owner lives"
+        );
+        assert_eq!(
+            r.record(&impostor, |pid| pid != 7),
+            Recorded::Known,
+            "a restart takes over"
+        );
+        assert_eq!(
+            r.record(&cmd("a", 2), |pid| pid != 7),
+            Recorded::Impostor,
+            "pid 7 is now the stranger"
+        );
+        let mut r = Roster::new(10);
+        r.record(&cmd("a", 1), alive);
+        r.record(&cmd("a", 2), alive);
+        let a = ControllerName::new("a").unwrap();
+        assert_eq!(r.get(&a).unwrap().last_seq, 2);
+        assert_eq!(r.get(&a).unwrap().last_torque_nm, 2.0);
+        assert!(r.alive(&a, 12));
+        assert!(!r.alive(&a, 13));
+        let mut gone = Vec::new();
+        r.expire(13, |e| gone.push(e.name));
+        assert_eq!(gone, vec![a]);
+        assert!(r.get(&a).is_none());
+        for i in 0..MAX_CONTROLLERS {
+            assert_eq!(
+                r.record(&cmd(&format!("c{i}"), 20), alive),
+                Recorded::Joined
+            );
+        }
+        assert_eq!(r.record(&cmd("one-too-many", 20), alive), Recorded::Full);
+        let names: Vec<String> = r.entries().iter().map(|e| e.name.to_string()).collect();
+        let mut sorted = names.clone();
+        sorted.sort();
+        assert_eq!(names, sorted);
+    }
+}

@@ -1,0 +1,407 @@
+//! Swap, join, tune and the watchdog (issue 4), with real processes: a swap keeps the
+//! plant and its tick sequence, bumpless swaps are ≥ 10× smoother than hard ones from the
+//! same state, a killed or NaN-emitting active controller is replaced by the fallback, and a
+//! controller started by hand joins, takes over and is tuned live.
+
+use std::process::Child;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+use crate::common::*;
+
+const LIMIT: Duration = Duration::from_secs(90);
+
+/// A config with the given controllers (TOML tables), active and fallback.
+fn config(
+    dir: &std::path::Path,
+    name: &str,
+    mode: &str,
+    duration: f64,
+    active: &str,
+    fallback: &str,
+    tables: &str,
+) -> String {
+    let text = format!(
+        "[run]\nmode = \"{mode}\"\nrate_hz = 1000\nduration_s = {duration}\nseed = 3\n\n\
+         [plant]\nactive_controller = \"{active}\"\nfallback_controller = \"{fallback}\"\nwatchdog_ticks = 5\n\n\
+         [plant.initial]\npitch_rad = 0.0\n\n{tables}"
+    );
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.display().to_string()
+}
+
+const PID: &str = "[[controllers]]\nname = \"pid\"\nalgo = \"pid\"\npreset = \"paper-50\"\n\n";
+const LQR_PITCH: &str =
+    "[[controllers]]\nname = \"lqr\"\nalgo = \"lqr\"\npreset = \"Q1R1-discrete\"\n\n";
+const LQR_FULL: &str = "[[controllers]]\nname = \"lqr\"\nalgo = \"lqr\"\npreset = \"full\"\n\n";
+const FUZZY: &str = "[[controllers]]\nname = \"fuzzy\"\nalgo = \"fuzzy\"\npreset = \"paper\"\n\n";
+
+fn status(domain: &str) -> Option<Value> {
+    let out = run(
+        &["status", "--domain", domain, "--json"],
+        Duration::from_secs(20),
+    );
+    out.status
+        .success()
+        .then(|| serde_json::from_slice(&out.stdout).unwrap())
+}
+
+/// Polls `balance status` until `pred` holds (or fails the test after `limit`).
+fn wait_status(domain: &str, limit: Duration, what: &str, pred: impl Fn(&Value) -> bool) -> Value {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = status(domain) {
+            if pred(&s) {
+                return s;
+            }
+        }
+        assert!(start.elapsed() < limit, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(30));
+    }
+}
+
+fn controller<'a>(s: &'a Value, name: &str) -> Option<&'a Value> {
+    s["controllers"]
+        .as_array()?
+        .iter()
+        .find(|c| c["name"] == name)
+}
+
+fn launch(args: &[&str]) -> Child {
+    balance(&[&["launch", "--quiet", "--viewer", "none"][..], args].concat())
+        .spawn()
+        .unwrap()
+}
+
+fn finish(child: Child) -> Value {
+    let out = wait_with_watchdog(child, LIMIT);
+    assert!(
+        out.status.success(),
+        "launch failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    summary(&out)
+}
+
+#[test]
+fn lockstep_swap_keeps_the_plant_and_bumpless_is_ten_times_smoother() {
+    let dir = scratch("swap-lockstep");
+    let cfg = config(
+        &dir,
+        "c.toml",
+        "lockstep",
+        65.0,
+        "pid",
+        "lqr",
+        &format!("{PID}{LQR_PITCH}"),
+    );
+    let mut steps = Vec::new();
+    for transition in ["hard", "bumpless"] {
+        let d = domain(&format!("swap-{transition}"));
+        let traj = dir.join(format!("{transition}.csv"));
+        let child = launch(&[
+            "--config",
+            &cfg,
+            "--domain",
+            &d,
+            "--trajectory",
+            traj.to_str().unwrap(),
+        ]);
+        let before = wait_status(&d, LIMIT, "the graph", |s| {
+            s["ticks"].as_u64().unwrap_or(0) > 0
+        });
+        let plant_pid = before["plant"]["pid"].clone();
+        // Scheduled for 60 s of simulated time, so both runs swap in the same state.
+        let out = run(
+            &[
+                "swap",
+                "lqr",
+                "--transition",
+                transition,
+                "--at-tick",
+                "60000",
+                "--domain",
+                &d,
+            ],
+            LIMIT,
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let during = status(&d);
+        let s = finish(child);
+        if let Some(during) = during {
+            assert_eq!(
+                during["plant"]["pid"], plant_pid,
+                "the plant process changed"
+            );
+        }
+        assert_eq!(s["fell"], false, "{transition}: {s}");
+        assert_eq!(s["active_controller"], "lqr");
+        assert_eq!(s["deadline_misses"], 0, "a tick went without its command");
+        assert_eq!(s["ticks"], 65_000);
+        let swap = &s["last_swap"];
+        assert_eq!(
+            swap["tick"], 60_000,
+            "the swap must happen at the scheduled tick: {swap}"
+        );
+        assert_eq!(swap["transition"], transition);
+        // Every tick is in the trajectory, in order, with a finite applied torque.
+        let text = std::fs::read_to_string(&traj).unwrap();
+        for (i, line) in text.lines().skip(1).enumerate() {
+            let mut cols = line.split(',');
+            assert_eq!(
+                cols.next().unwrap().parse::<usize>().unwrap(),
+                i,
+                "tick sequence broken"
+            );
+            assert!(cols.next_back().unwrap().parse::<f64>().unwrap().is_finite());
+        }
+        steps.push(swap["torque_step_nm"].as_f64().unwrap().abs());
+    }
+    let (hard, bumpless) = (steps[0], steps[1]);
+    assert!(
+        hard > 1e-4,
+        "the hard swap's step is too small to compare: {hard}"
+    );
+    assert!(
+        bumpless * 10.0 <= hard,
+        "bumpless step {bumpless} N·m is not 10× below hard {hard} N·m"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn realtime_swap_keeps_ticking_and_its_latency_is_ordinary() {
+    let dir = scratch("swap-rt");
+    let cfg = config(
+        &dir,
+        "c.toml",
+        "realtime",
+        4.0,
+        "pid",
+        "lqr",
+        &format!("{PID}{LQR_FULL}"),
+    );
+    let d = domain("swap-rt");
+    let child = launch(&["--config", &cfg, "--domain", &d]);
+    wait_status(&d, LIMIT, "1 s of running", |s| {
+        s["ticks"].as_u64().unwrap_or(0) > 1000
+    });
+    let out = run(&["swap", "lqr", "--domain", &d], LIMIT);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = finish(child);
+    assert_eq!(s["ticks"], 4000, "the plant stopped ticking");
+    assert_eq!(s["active_controller"], "lqr");
+    assert_eq!(s["fell"], false);
+    let latency = s["last_swap"]["latency_us"].as_f64().expect("swap latency");
+    let p999 = s["latency"]["p999_us"].as_f64().unwrap();
+    // p99.9 is the upper bound of a 1 µs histogram bucket, so a latency in its bucket passes.
+    assert!(
+        latency <= p999,
+        "swap tick latency {latency} µs > the run's p99.9 {p999} µs"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn killing_the_active_controller_engages_the_fallback() {
+    let dir = scratch("kill");
+    let cfg = config(
+        &dir,
+        "c.toml",
+        "realtime",
+        4.0,
+        "lqr",
+        "pid",
+        &format!("{LQR_FULL}{PID}"),
+    );
+    let d = domain("kill");
+    let child = launch(&["--config", &cfg, "--domain", &d]);
+    let s = wait_status(&d, LIMIT, "1 s of running", |s| {
+        s["ticks"].as_u64().unwrap_or(0) > 1000
+    });
+    let lqr_pid = controller(&s, "lqr").unwrap()["pid"].as_u64().unwrap();
+    // SAFETY: a process of our own test's graph.
+    unsafe { libc::kill(lqr_pid as i32, libc::SIGKILL) };
+    let s = finish(child);
+    assert_eq!(s["ticks"], 4000, "the plant stopped ticking");
+    assert_eq!(s["fell"], false, "{s}");
+    assert_eq!(s["active_controller"], "pid");
+    let swap = &s["last_swap"];
+    assert_eq!(swap["reason"], "watchdog");
+    assert_eq!(swap["from"], "lqr");
+    let gap = swap["tick"].as_u64().unwrap() - swap["from_last_tick"].as_u64().unwrap();
+    assert!(
+        gap <= 5 + 1,
+        "fallback after {gap} ticks without lqr; watchdog_ticks = 5"
+    );
+    let killed = s["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "lqr")
+        .unwrap();
+    assert_eq!(killed["exit"]["signal"], 9, "the launcher reports the kill");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn nan_commands_are_rejected_and_the_fallback_takes_over() {
+    let dir = scratch("nan");
+    let bad = "[[controllers]]\nname = \"bad\"\nalgo = \"pid\"\npreset = \"paper-50\"\nfault = \"nan-after=1000\"\n\n";
+    let cfg = config(
+        &dir,
+        "c.toml",
+        "lockstep",
+        5.0,
+        "bad",
+        "pid",
+        &format!("{bad}{PID}"),
+    );
+    let d = domain("nan");
+    let traj = dir.join("t.csv");
+    let s = finish(launch(&[
+        "--config",
+        &cfg,
+        "--domain",
+        &d,
+        "--trajectory",
+        traj.to_str().unwrap(),
+    ]));
+    assert!(s["rejected_commands"].as_u64().unwrap() >= 1, "{s}");
+    assert_eq!(s["watchdog_events"], 1);
+    assert_eq!(s["active_controller"], "pid");
+    assert_eq!(s["fell"], false);
+    assert_eq!(
+        s["last_swap"]["tick"], 1000,
+        "the first NaN (step 1001 answers tick 1000) switches at once"
+    );
+    let text = std::fs::read_to_string(&traj).unwrap();
+    assert!(
+        !text.to_lowercase().contains("nan"),
+        "a NaN reached the state"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_controller_started_by_hand_joins_is_swapped_to_and_tuned_live() {
+    let dir = scratch("join");
+    let cfg = config(
+        &dir,
+        "c.toml",
+        "realtime",
+        12.0,
+        "lqr",
+        "pid",
+        &format!("{LQR_FULL}{PID}{FUZZY}"),
+    );
+    let d = domain("join");
+    let graph = launch(&["--config", &cfg, "--domain", &d]);
+    wait_status(&d, LIMIT, "the graph", |s| {
+        s["ticks"].as_u64().unwrap_or(0) > 200
+    });
+    let mut joiner = balance(&[
+        "controller",
+        "--algo",
+        "pid",
+        "--name",
+        "pid2",
+        "--preset",
+        "paper-50",
+        "--domain",
+        &d,
+    ])
+    .spawn()
+    .unwrap();
+    let s = wait_status(&d, Duration::from_secs(20), "pid2 to join", |s| {
+        controller(s, "pid2").is_some()
+    });
+    assert_eq!(controller(&s, "pid2").unwrap()["algo"], "pid");
+    let out = run(&["swap", "pid2", "--domain", &d], LIMIT);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    wait_status(&d, LIMIT, "pid2 active", |s| {
+        s["active_controller"] == "pid2"
+    });
+
+    let out = run(&["tune", "pid2", "kp=55", "kd=0.06", "--domain", &d], LIMIT);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("kp: 50.0 -> 55.0"),
+        "{stdout}"
+    );
+    wait_status(&d, LIMIT, "kp = 55", |s| {
+        controller(s, "pid2").is_some_and(|c| c["params"]["kp"] == 55.0)
+    });
+    // A shadow tuned to zero output shows the changed command within a few ticks.
+    let out = run(&["tune", "fuzzy", "u_scale=0", "--domain", &d], LIMIT);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    wait_status(&d, Duration::from_secs(5), "fuzzy's zero command", |s| {
+        controller(s, "fuzzy").is_some_and(|c| c["last_torque_nm"] == 0.0)
+    });
+    // Invalid tunes change nothing and say why.
+    for (args, expect) in [
+        (vec!["pid2", "kp=nan"], "kp = NaN"),
+        (vec!["pid2", "kp=70", "kq=1"], "unknown parameter \"kq\""),
+        (vec!["pid2", "kp=-3"], "kp = -3"),
+        (vec!["nobody", "kp=1"], "not running"),
+    ] {
+        let out = run(&[&["tune"][..], &args, &["--domain", &d]].concat(), LIMIT);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && stderr.contains(expect),
+            "{args:?}: {stderr}"
+        );
+    }
+    let s = status(&d).unwrap();
+    assert_eq!(
+        controller(&s, "pid2").unwrap()["params"]["kp"],
+        55.0,
+        "an invalid tune changed kp"
+    );
+    for (args, expect) in [
+        (vec!["swap", "nobody"], "not running"),
+        (vec!["push", "nan"], "out of range"),
+        (vec!["reset", "--pitch", "2"], "out of range"),
+    ] {
+        let out = run(&[&args[..], &["--domain", &d]].concat(), LIMIT);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && stderr.contains(expect),
+            "{args:?}: {stderr}"
+        );
+    }
+    // Leaving: swap back, stop the joiner; it disappears from status.
+    assert!(run(&["swap", "lqr", "--domain", &d], LIMIT)
+        .status
+        .success());
+    let _ = joiner.kill();
+    let _ = joiner.wait();
+    wait_status(&d, Duration::from_secs(10), "pid2 to leave", |s| {
+        controller(s, "pid2").is_none()
+    });
+    assert!(run(&["push", "0.02", "--domain", &d], LIMIT)
+        .status
+        .success());
+    let s = finish(graph);
+    assert_eq!(s["fell"], false, "{s}");
+    assert!(s["refused_requests"].as_u64().unwrap() >= 3);
+    let _ = std::fs::remove_dir_all(dir);
+}
