@@ -50,4 +50,15 @@ fn quick_bench_reports_every_figure() {
             assert!(run[side]["cpu_share_total"].as_f64().unwrap() > 0.0);
         }
     }
+    let logger = r["logger"].as_array().unwrap();
+    assert_eq!(logger.len(), 3, "1 kHz, 10 kHz and lockstep: {logger:?}");
+    for run in logger {
+        for key in ["samples_per_s", "rows_per_s", "cpu_share", "rrd_bytes"] {
+            assert!(run[key].as_f64().unwrap() > 0.0, "logger {key}: {run}");
+        }
+        assert!(
+            run["lost_samples"].is_u64() && run["dropped_rows"].is_u64(),
+            "{run}"
+        );
+    }
 }

@@ -48,6 +48,11 @@ fn workspace_dependencies_point_one_way() {
             &["balance-types", "balance-ipc"][..],
         ),
         ("balance-controller", &["balance-types", "balance-ipc"][..]),
+        ("balance-dashboards", &["balance-types"][..]),
+        (
+            "balance-logger",
+            &["balance-types", "balance-ipc", "balance-dashboards"][..],
+        ),
     ]);
     for (package, its_deps) in &deps {
         if let Some(ok) = allowed.get(package) {

@@ -1,0 +1,237 @@
+//! Rerun blueprints (viewer layouts) for balance, built in Rust so that they are versioned
+//! and checked with the entity paths they show ([`paths`]).
+//!
+//! Two dashboards, sent together with every recording as the tabs of one blueprint
+//! ([`blueprint`]):
+//! - **live** ([`live`]): truth against measurement for pitch, pitch rate and position, the
+//!   torque of every controller next to the applied one, the running cost, the active
+//!   controller and the events of the run;
+//! - **comparison** ([`comparison`]): pitch, torque and cost stacked on one time axis, one
+//!   colour per controller (the same colour in every view), for putting controllers side by
+//!   side.
+//!
+//! Colours follow the order of the controllers given ([`controller_color`]), so a
+//! configuration always gives the same picture.
+
+pub mod paths;
+
+use rerun::blueprint::components::PanelState;
+use rerun::blueprint::{
+    Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Tabs, TextDocumentView,
+    TextLogView, TimePanel, TimeSeriesView, Vertical,
+};
+use rerun::{Color, SeriesLines};
+
+/// Distinct colours, in the order controllers get them (sRGB). Chosen to stay apart for
+/// the common forms of colour blindness; after the last one the list starts over.
+const PALETTE: [[u8; 3]; 8] = [
+    [31, 119, 220],  // blue
+    [230, 140, 20],  // orange
+    [40, 160, 90],   // green
+    [200, 50, 120],  // magenta
+    [120, 90, 200],  // violet
+    [140, 100, 60],  // brown
+    [20, 170, 190],  // teal
+    [110, 110, 110], // grey
+];
+
+/// Colour of truth in truth-vs-measurement plots; measurements get [`MEASURED_COLOR`].
+const TRUE_COLOR: [u8; 3] = [20, 20, 20];
+const MEASURED_COLOR: [u8; 3] = [230, 80, 60];
+
+/// The colour of the controller at `index` in the configuration's order.
+pub fn controller_color(index: usize) -> [u8; 3] {
+    PALETTE[index % PALETTE.len()]
+}
+
+fn line(color: [u8; 3], name: &str) -> SeriesLines {
+    let [r, g, b] = color;
+    SeriesLines::new()
+        .with_colors([Color::from_rgb(r, g, b)])
+        .with_names([name])
+}
+
+/// A time-series view of one quantity, truth against measurement.
+fn truth_vs_measured(title: &str, truth: &str, measured: &str) -> TimeSeriesView {
+    TimeSeriesView::new(title)
+        .with_contents([truth, measured])
+        .with_override(truth, &line(TRUE_COLOR, "true"))
+        .with_override(measured, &line(MEASURED_COLOR, "measured"))
+}
+
+/// A time-series view of one per-controller quantity, one colour per controller; `extra`
+/// (e.g. the applied torque) is drawn in the truth colour.
+fn per_controller(
+    title: &str,
+    controllers: &[&str],
+    path_of: fn(&str) -> String,
+    parent: &str,
+    extra: Option<(&str, &str)>,
+) -> TimeSeriesView {
+    let mut contents = vec![format!("{parent}/**")];
+    if let Some((path, _)) = extra {
+        contents.push(path.to_owned());
+    }
+    let mut view = TimeSeriesView::new(title).with_contents(contents);
+    if let Some((path, label)) = extra {
+        view = view.with_override(path, &line(TRUE_COLOR, label));
+    }
+    for (i, name) in controllers.iter().enumerate() {
+        view = view.with_override(path_of(name), &line(controller_color(i), name));
+    }
+    view
+}
+
+fn events() -> TextLogView {
+    TextLogView::new("Events").with_contents([paths::EVENTS, paths::LOGGER])
+}
+
+/// The live dashboard for a run with `controllers` (in configuration order).
+pub fn live(controllers: &[&str]) -> Vertical {
+    let top = Horizontal::new([
+        truth_vs_measured(
+            "Pitch [rad]: true vs measured",
+            paths::PITCH_TRUE,
+            paths::PITCH_MEASURED,
+        )
+        .into(),
+        truth_vs_measured(
+            "Pitch rate [rad/s]",
+            paths::PITCH_RATE_TRUE,
+            paths::PITCH_RATE_MEASURED,
+        )
+        .into(),
+    ]);
+    let middle = Horizontal::new([
+        per_controller(
+            "Torque [N·m] per controller",
+            controllers,
+            paths::controller_torque,
+            paths::TORQUE_CONTROLLER,
+            Some((paths::TORQUE_APPLIED, "applied")),
+        )
+        .into(),
+        per_controller(
+            "Running cost J",
+            controllers,
+            paths::controller_cost,
+            paths::COST_CONTROLLER,
+            Some((paths::COST_APPLIED, "applied")),
+        )
+        .into(),
+    ]);
+    let bottom = Horizontal::new([
+        truth_vs_measured("Position x [m]", paths::X_TRUE, paths::X_MEASURED).into(),
+        events().into(),
+        TextDocumentView::new("Active controller")
+            .with_contents([paths::ACTIVE_CONTROLLER])
+            .into(),
+    ])
+    .with_column_shares([2.0, 2.0, 1.0]);
+    Vertical::new([top.into(), middle.into(), bottom.into()]).with_name("Live")
+}
+
+/// The comparison dashboard: pitch, torque and cost stacked, one colour per controller.
+pub fn comparison(controllers: &[&str]) -> Vertical {
+    let pitch = TimeSeriesView::new("Pitch [rad]")
+        .with_contents([paths::PITCH_TRUE])
+        .with_override(paths::PITCH_TRUE, &line(TRUE_COLOR, "true pitch"));
+    Vertical::new([
+        pitch.into(),
+        per_controller(
+            "Torque [N·m]",
+            controllers,
+            paths::controller_torque,
+            paths::TORQUE_CONTROLLER,
+            None,
+        )
+        .into(),
+        per_controller(
+            "Running cost J",
+            controllers,
+            paths::controller_cost,
+            paths::COST_CONTROLLER,
+            None,
+        )
+        .into(),
+    ])
+    .with_name("Comparison")
+}
+
+/// Names of the views of [`blueprint`], in layout order (what a viewer shows as titles).
+pub const VIEW_TITLES: [&str; 10] = [
+    "Pitch [rad]: true vs measured",
+    "Pitch rate [rad/s]",
+    "Torque [N·m] per controller",
+    "Running cost J",
+    "Position x [m]",
+    "Events",
+    "Active controller",
+    "Pitch [rad]",
+    "Torque [N·m]",
+    "Running cost J",
+];
+
+/// Both dashboards as the tabs of one blueprint, live first, on the `sim_time` timeline;
+/// the side panels start collapsed so the plots get the room.
+pub fn blueprint(controllers: &[&str]) -> Blueprint {
+    let tabs = Tabs::new([
+        ContainerLike::from(live(controllers)),
+        comparison(controllers).into(),
+    ]);
+    Blueprint::new(tabs)
+        .with_time_panel(TimePanel::new().with_timeline(paths::SIM_TIME))
+        .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sends `blueprint` into memory and returns the display names of its views.
+    fn view_names(blueprint: &Blueprint) -> Vec<String> {
+        let (rec, storage) = rerun::RecordingStreamBuilder::new("balance-test")
+            .memory()
+            .unwrap();
+        blueprint
+            .send(&rec, rerun::blueprint::BlueprintActivation::default())
+            .unwrap();
+        rec.flush_blocking().unwrap();
+        let mut names = Vec::new();
+        for msg in storage.take() {
+            let rerun::log::LogMsg::ArrowMsg(_, arrow) = msg else {
+                continue;
+            };
+            let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).unwrap();
+            if !chunk.entity_path().to_string().starts_with("/view/") {
+                continue;
+            }
+            let descr = rerun::external::re_sdk_types::blueprint::archetypes::ViewBlueprint::descriptor_display_name();
+            for name in chunk.iter_slices::<String>(descr.component) {
+                names.extend(name.iter().map(|n| n.to_string()));
+            }
+        }
+        names
+    }
+
+    #[test]
+    fn blueprint_has_every_view_of_both_dashboards() {
+        for controllers in [&["lqr", "pid", "fuzzy"][..], &[][..]] {
+            let mut names = view_names(&blueprint(controllers));
+            names.sort();
+            let mut expect: Vec<String> = VIEW_TITLES.iter().map(|s| s.to_string()).collect();
+            expect.sort();
+            assert_eq!(names, expect, "controllers {controllers:?}");
+        }
+    }
+
+    #[test]
+    fn colours_repeat_only_after_the_palette() {
+        let colours: std::collections::BTreeSet<[u8; 3]> =
+            (0..PALETTE.len()).map(controller_color).collect();
+        assert_eq!(colours.len(), PALETTE.len());
+        assert_eq!(controller_color(PALETTE.len()), controller_color(0));
+        assert!(!colours.contains(&TRUE_COLOR) && !colours.contains(&MEASURED_COLOR));
+    }
+}
