@@ -2,6 +2,12 @@
 //! iceoryx2, in a domain of its own, under a watchdog so that a hang fails fast.
 
 mod bench;
+mod browser;
 mod common;
 mod graph;
 mod layering;
+mod logger;
+mod presets;
+mod rrd;
+mod security;
+mod swap;
