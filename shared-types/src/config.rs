@@ -183,8 +183,9 @@ pub struct PlantConfig {
     /// long [ms].
     #[serde(default = "default_transition_ms")]
     pub transition_ms: f64,
-    /// A controller that has sent no command for this long [ms of simulated time] is taken
-    /// as gone: it leaves `balance status` and cannot be swapped to.
+    /// A controller that has sent no command for this long [ms, wall clock] is taken as
+    /// gone: it leaves `balance status` and cannot be swapped to. Wall-clock, so that a
+    /// shadow controller a few hundred ticks behind in a fast lockstep run is not dropped.
     #[serde(default = "default_liveness_ms")]
     pub liveness_ms: f64,
     /// RK4 steps per tick.

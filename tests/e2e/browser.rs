@@ -5,7 +5,9 @@
 //! (playwright-core); the screenshot is kept at `target/tmp/browser/viewer.png`.
 //!
 //! Chromium (Debian's `chromium`), Node.js and `npm ci` in tests/browser are prerequisites
-//! that `.ci/run` installs; without them this test fails, it never skips.
+//! that `.ci/run` installs. Under CI (`CI` set, as `.ci/run` runs) a missing prerequisite
+//! fails the test. Elsewhere — the README's promise is that `cargo test` works with only the
+//! Rust toolchain — it prints what is missing and how to install it, and checks nothing.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -20,32 +22,45 @@ fn browser_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/browser")
 }
 
-fn prerequisites() -> (PathBuf, PathBuf) {
+fn prerequisites() -> Option<(PathBuf, PathBuf)> {
     let chromium = PathBuf::from(
         std::env::var("BALANCE_CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into()),
     );
-    assert!(
-        chromium.exists(),
-        "{} is missing: install Chromium (`apt-get install chromium`, as .ci/run does) or set BALANCE_CHROMIUM",
-        chromium.display()
-    );
-    let node = Command::new("node").arg("--version").output();
-    assert!(
-        node.map(|o| o.status.success()).unwrap_or(false),
-        "node is missing: install Node.js (`apt-get install nodejs npm`, as .ci/run does)"
-    );
     let dir = browser_dir();
-    assert!(
-        dir.join("node_modules/playwright-core").exists(),
-        "playwright-core is missing: run `npm ci` in {} (.ci/run does)",
-        dir.display()
-    );
-    (chromium, dir.join("viewer.mjs"))
+    let node = Command::new("node").arg("--version").output();
+    let missing = if !chromium.exists() {
+        Some(format!(
+            "{} is missing: install Chromium (`apt-get install chromium`, as .ci/run does) or set BALANCE_CHROMIUM",
+            chromium.display()
+        ))
+    } else if !node.map(|o| o.status.success()).unwrap_or(false) {
+        Some(
+            "node is missing: install Node.js (`apt-get install nodejs npm`, as .ci/run does)"
+                .into(),
+        )
+    } else if !dir.join("node_modules/playwright-core").exists() {
+        Some(format!(
+            "playwright-core is missing: run `npm ci` in {} (.ci/run does)",
+            dir.display()
+        ))
+    } else {
+        None
+    };
+    match missing {
+        None => Some((chromium, dir.join("viewer.mjs"))),
+        Some(why) if std::env::var_os("CI").is_some() => panic!("{why}"),
+        Some(why) => {
+            eprintln!("NOT CHECKED: the real-browser test of the web viewer needs a browser: {why}; `bash .ci/run` installs everything and runs the tests");
+            None
+        }
+    }
 }
 
 #[test]
 fn embedded_web_viewer_shows_the_dashboard() {
-    let (chromium, script) = prerequisites();
+    let Some((chromium, script)) = prerequisites() else {
+        return;
+    };
     let artifacts = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser");
     std::fs::create_dir_all(&artifacts).unwrap();
     let screenshot = artifacts.join("viewer.png");

@@ -159,7 +159,12 @@ fn lockstep_swap_keeps_the_plant_and_bumpless_is_ten_times_smoother() {
                 i,
                 "tick sequence broken"
             );
-            assert!(cols.next_back().unwrap().parse::<f64>().unwrap().is_finite());
+            assert!(cols
+                .next_back()
+                .unwrap()
+                .parse::<f64>()
+                .unwrap()
+                .is_finite());
         }
         steps.push(swap["torque_step_nm"].as_f64().unwrap().abs());
     }

@@ -35,7 +35,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 60.0)]
     pub realtime_secs: f64,
     /// Realtime rates to measure [Hz].
-    #[arg(long, value_delimiter = ',', default_value = "1000,10000,20000")]
+    #[arg(long, value_delimiter = ',', default_value = "1000,10000,20000,50000")]
     pub rates: Vec<f64>,
     /// Ticks of each lockstep run.
     #[arg(long, default_value_t = 300_000)]
@@ -149,7 +149,10 @@ fn graph_with(config: &Config, extra: &[&str]) -> Result<Value> {
 fn logger_run(mode: Mode, rate_hz: f64, ticks: u64) -> Result<Value> {
     let rrd = std::env::temp_dir().join(format!("balance-bench-{}.rrd", Domain::fresh()));
     let path = rrd.display().to_string();
-    let config = base_config(mode, rate_hz, ticks, WaitStrategy::Hybrid);
+    let mut config = base_config(mode, rate_hz, ticks, WaitStrategy::Hybrid);
+    let default = Config::default_config();
+    config.controllers = default.controllers;
+    config.plant.fallback_controller = default.plant.fallback_controller;
     let g = graph_with(&config, &["--viewer", "none", "--save", &path])?;
     let rrd_bytes = std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0);
     let _ = std::fs::remove_file(&rrd);
@@ -192,10 +195,42 @@ fn base_config(mode: Mode, rate_hz: f64, ticks: u64, wait: WaitStrategy) -> Conf
         ..Default::default()
     });
     c.plant.initial.pitch_rad = 0.05;
+    // One controller, the full-state LQR: it holds the robot for any duration (the paper's
+    // pitch-only designs let the cart run away within a minute, which would end a long run).
+    let active = c.plant.active_controller;
+    c.controllers.retain(|entry| entry.name == active);
+    c.plant.fallback_controller = None;
     c
 }
 
-/// The whole loop in one process, no IPC: simulation, noise and the PID, tick after tick.
+/// The paper's continuous Q2/R2 LQR (closed-loop pole at −36 000 rad/s, stable in a
+/// sampled loop only above 18.2 kHz) at 20 and 50 kHz: in lockstep (2 s, no misses) and in
+/// realtime (`secs`), where deadline misses hold the last command.
+fn q2r2_runs(secs: f64, progress: &dyn Fn(&str)) -> Result<Value> {
+    let mut runs = Vec::new();
+    for (mode, rate, run_secs) in [
+        (Mode::Lockstep, 20_000.0, 2.0),
+        (Mode::Lockstep, 50_000.0, 2.0),
+        (Mode::Realtime, 20_000.0, secs),
+        (Mode::Realtime, 50_000.0, secs),
+    ] {
+        progress(&format!(
+            "continuous Q2R2 LQR, {mode} {rate} Hz, {run_secs} s"
+        ));
+        let mut c = base_config(mode, rate, (rate * run_secs) as u64, WaitStrategy::Hybrid);
+        c.controllers[0].preset = Some("Q2R2".into());
+        let g = graph(&c)?;
+        runs.push(json!({
+            "mode": mode.to_string(), "rate_hz": rate, "secs": run_secs,
+            "fell": g["fell"], "max_abs_pitch_rad": g["max_abs_pitch_rad"],
+            "final_pitch_rad": g["final_pitch_rad"], "deadline_misses": g["deadline_misses"],
+            "ticks": g["ticks"],
+        }));
+    }
+    Ok(Value::Array(runs))
+}
+
+/// The whole loop in one process, no IPC: simulation, noise and the controller, tick after tick.
 fn in_process(ticks: u64) -> f64 {
     let config = base_config(Mode::Lockstep, 1000.0, ticks, WaitStrategy::Hybrid);
     let mut sim = balance_plant::Sim::new(&config);
@@ -333,6 +368,7 @@ pub fn bench(args: BenchArgs) -> Result<ExitCode> {
         }));
     }
     report.insert("realtime".into(), Value::Array(realtime));
+    report.insert("q2r2".into(), q2r2_runs(rt_secs.min(10.0), &progress)?);
     report.insert(
         "logger".into(),
         logger_runs(rt_secs, lock_ticks, &progress)?,
@@ -358,7 +394,7 @@ fn render(r: &Value) -> String {
     let l = &r["lockstep"];
     let _ = writeln!(
         t,
-        "| lockstep (plant + sensor-noise + 1 PID) | steps/s | raw ring round trips/s | ratio |"
+        "| lockstep (plant + sensor-noise + 1 LQR) | steps/s | raw ring round trips/s | ratio |"
     );
     let _ = writeln!(t, "|---|---|---|---|");
     for w in STRATEGIES {
@@ -369,7 +405,7 @@ fn render(r: &Value) -> String {
     }
     let _ = writeln!(
         t,
-        "| hybrid, + 4 shadow controllers | {:.0} | | |",
+        "| hybrid, + 4 shadow LQR controllers | {:.0} | | |",
         f(&l["with_4_shadows_steps_per_s"])
     );
     let _ = writeln!(
@@ -405,6 +441,23 @@ fn render(r: &Value) -> String {
         );
     }
     let _ = writeln!(t);
+    let _ = writeln!(t);
+    let _ = writeln!(t, "| continuous Q2R2 LQR | rate | s | fell | max \\|pitch\\| rad | final pitch rad | deadline misses / ticks |");
+    let _ = writeln!(t, "|---|---|---|---|---|---|---|");
+    for q in r["q2r2"].as_array().cloned().unwrap_or_default() {
+        let _ = writeln!(
+            t,
+            "| {} | {} Hz | {} | {} | {:.4} | {:+.5} | {} / {} |",
+            q["mode"].as_str().unwrap_or(""),
+            q["rate_hz"],
+            q["secs"],
+            q["fell"],
+            f(&q["max_abs_pitch_rad"]),
+            f(&q["final_pitch_rad"]),
+            q["deadline_misses"],
+            q["ticks"]
+        );
+    }
     t.push_str(&render_logger(r));
     t
 }
@@ -446,7 +499,7 @@ fn markdown(table: &str) -> String {
            passing a 72-byte token 0 → 1 → 2 → 0 with the same ports, wait strategies and pacing as\n\
            the graph, but no simulation, noise or control) runs right before each graph measurement.\n\
          - **Lockstep** steps/s = ticks / wall time of the plant's loop, through plant, sensor-noise\n\
-           and one PID controller; the same with four more PID controllers in shadow mode; and the\n\
+           and one LQR controller (full); the same with four more LQR controllers in shadow mode; and the\n\
            same loop in one process without IPC (the upper bound of our own code).\n\
          - **Realtime**: ticks paced on absolute monotonic deadlines; a command later than 0.8 of\n\
            the tick is a deadline miss (the ring uses the same rule for its token). Latency is\n\

@@ -174,7 +174,7 @@ impl<'c> Plant<'c> {
                 }
                 continue;
             }
-            match self.roster.record(&c, process_exists) {
+            match self.roster.record(&c, time::now_nanos(), process_exists) {
                 Recorded::Joined => {
                     let text = format!("controller {} (pid {}) joined", c.controller, c.pid);
                     self.emit(ports, EventKind::Joined, k, &text, |e| {
@@ -201,7 +201,8 @@ impl<'c> Plant<'c> {
     fn fail_over(&mut self, ports: &Ports, k: u64, why: &str, active_usable: bool) {
         let from = self.authority.active();
         let fallback_alive = self.authority.fallback().is_some_and(|f| {
-            self.roster.alive(&f, k) && self.roster.get(&f).is_some_and(|e| process_exists(e.pid))
+            self.roster.alive(&f, time::now_nanos())
+                && self.roster.get(&f).is_some_and(|e| process_exists(e.pid))
         });
         let from_last = self.roster.get(&from).map(|e| e.last_seq);
         let to = self.authority.fail_over(k, fallback_alive, active_usable);
@@ -334,8 +335,8 @@ impl<'c> Plant<'c> {
         transition: Transition,
         k: u64,
     ) -> Result<ControllerName, String> {
-        let running = self.running_names(k);
-        if !to.is_valid() || !self.roster.alive(&to, k) {
+        let running = self.running_names();
+        if !to.is_valid() || !self.roster.alive(&to, time::now_nanos()) {
             return Err(format!(
                 "controller {:?} is not running; running: {running}",
                 to.as_str()
@@ -360,12 +361,13 @@ impl<'c> Plant<'c> {
         Ok(from)
     }
 
-    fn running_names(&self, k: u64) -> String {
+    fn running_names(&self) -> String {
+        let now = time::now_nanos();
         let names: Vec<String> = self
             .roster
             .entries()
             .into_iter()
-            .filter(|e| self.roster.alive(&e.name, k))
+            .filter(|e| self.roster.alive(&e.name, now))
             .map(|e| e.name.to_string())
             .collect();
         if names.is_empty() {
@@ -376,6 +378,7 @@ impl<'c> Plant<'c> {
     }
 
     fn status_json(&self, k: u64) -> serde_json::Value {
+        let now = time::now_nanos();
         let s = self.sim.state();
         let controllers: Vec<_> = self
             .roster
@@ -385,7 +388,7 @@ impl<'c> Plant<'c> {
                 json!({
                     "name": e.name.as_str(),
                     "pid": e.pid,
-                    "alive": self.roster.alive(&e.name, k),
+                    "alive": self.roster.alive(&e.name, now),
                     "active": e.name == self.authority.active(),
                     "last_tick": e.last_seq,
                     "last_torque_nm": e.last_torque_nm,
@@ -469,9 +472,7 @@ pub fn run(
             config.plant.watchdog_ticks,
             ticks_of(config.plant.transition_ms),
         ),
-        roster: Roster::new(
-            ticks_of(config.plant.liveness_ms).max(config.plant.watchdog_ticks as u64 + 1),
-        ),
+        roster: Roster::new((config.plant.liveness_ms * 1e6) as u64),
         counters: Counters::default(),
         applied_nm: 0.0,
         pending_flags: 0,
@@ -537,7 +538,7 @@ pub fn run(
                 }
             }
         }
-        plant.roster.expire(k, |e| {
+        plant.roster.expire(time::now_nanos(), |e| {
             let text = format!(
                 "controller {} (pid {}) left: nothing since tick {}",
                 e.name, e.pid, e.last_seq

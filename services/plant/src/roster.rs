@@ -1,5 +1,7 @@
 //! The plant's view of which controllers exist: every valid command updates its sender's
-//! entry; an entry that has sent nothing for `liveness_ticks` ticks is gone. Fixed capacity
+//! entry; an entry that has sent nothing for the liveness window (wall-clock time on the
+//! monotonic clock, so that a shadow controller a few hundred ticks behind in a fast lockstep
+//! run is still alive) is gone. Fixed capacity
 //! (one slot per possible publisher), so the tick loop never allocates for it.
 
 use balance_types::services::MAX_CONTROLLERS;
@@ -13,6 +15,8 @@ pub struct Entry {
     pub last_seq: u64,
     /// That command's torque [N·m], as requested.
     pub last_torque_nm: f64,
+    /// When any command of it last arrived [monotonic ns].
+    pub last_seen_nanos: u64,
 }
 
 /// What recording a command changed.
@@ -29,20 +33,25 @@ pub enum Recorded {
 #[derive(Debug, Clone)]
 pub struct Roster {
     entries: [Option<Entry>; MAX_CONTROLLERS],
-    liveness_ticks: u64,
+    liveness_nanos: u64,
 }
 
 impl Roster {
-    pub fn new(liveness_ticks: u64) -> Self {
+    pub fn new(liveness_nanos: u64) -> Self {
         Self {
             entries: [None; MAX_CONTROLLERS],
-            liveness_ticks: liveness_ticks.max(1),
+            liveness_nanos: liveness_nanos.max(1),
         }
     }
 
     /// Notes a valid command. A name that reappears with another pid takes over its entry
     /// if the old process is gone (a restart); while it lives, the newcomer is an impostor.
-    pub fn record(&mut self, c: &Command, process_exists: impl Fn(u32) -> bool) -> Recorded {
+    pub fn record(
+        &mut self,
+        c: &Command,
+        now_nanos: u64,
+        process_exists: impl Fn(u32) -> bool,
+    ) -> Recorded {
         if let Some(e) = self
             .entries
             .iter_mut()
@@ -53,6 +62,7 @@ impl Roster {
                 return Recorded::Impostor;
             }
             e.pid = c.pid;
+            e.last_seen_nanos = now_nanos;
             e.last_seq = e.last_seq.max(c.seq);
             if e.last_seq == c.seq {
                 e.last_torque_nm = c.torque_nm;
@@ -66,6 +76,7 @@ impl Roster {
                     pid: c.pid,
                     last_seq: c.seq,
                     last_torque_nm: c.torque_nm,
+                    last_seen_nanos: now_nanos,
                 });
                 Recorded::Joined
             }
@@ -77,17 +88,17 @@ impl Roster {
         self.entries.iter().flatten().find(|e| &e.name == name)
     }
 
-    /// Whether `name` has answered recently enough, seen from tick `now`.
+    /// Whether `name` has answered recently enough, seen from `now` [monotonic ns].
     pub fn alive(&self, name: &ControllerName, now: u64) -> bool {
         self.get(name)
-            .is_some_and(|e| e.last_seq + self.liveness_ticks >= now)
+            .is_some_and(|e| e.last_seen_nanos + self.liveness_nanos >= now)
     }
 
     /// Removes the entries silent for longer than the liveness window; calls `left` for each.
     pub fn expire(&mut self, now: u64, mut left: impl FnMut(&Entry)) {
         for slot in self.entries.iter_mut() {
             if let Some(e) = slot {
-                if e.last_seq + self.liveness_ticks < now {
+                if e.last_seen_nanos + self.liveness_nanos < now {
                     left(e);
                     *slot = None;
                 }
@@ -121,10 +132,10 @@ mod tests {
     fn join_track_expire_and_capacity() {
         let mut r = Roster::new(10);
         let alive = |_| true;
-        assert_eq!(r.record(&cmd("a", 1), alive), Recorded::Joined);
-        assert_eq!(r.record(&cmd("a", 2), alive), Recorded::Known);
+        assert_eq!(r.record(&cmd("a", 1), 1, alive), Recorded::Joined);
+        assert_eq!(r.record(&cmd("a", 2), 2, alive), Recorded::Known);
         assert_eq!(
-            r.record(&cmd("a", 1), alive),
+            r.record(&cmd("a", 1), 1, alive),
             Recorded::Known,
             "an old repeat"
         );
@@ -133,26 +144,27 @@ mod tests {
             ..cmd("a", 3)
         };
         assert_eq!(
-            r.record(&impostor, alive),
+            r.record(&impostor, 3, alive),
             Recorded::Impostor,
             "the first owner lives"
         );
         assert_eq!(
-            r.record(&impostor, |pid| pid != 7),
+            r.record(&impostor, 3, |pid| pid != 7),
             Recorded::Known,
             "a restart takes over"
         );
         assert_eq!(
-            r.record(&cmd("a", 2), |pid| pid != 7),
+            r.record(&cmd("a", 2), 3, |pid| pid != 7),
             Recorded::Impostor,
             "pid 7 is now the stranger"
         );
         let mut r = Roster::new(10);
-        r.record(&cmd("a", 1), alive);
-        r.record(&cmd("a", 2), alive);
+        r.record(&cmd("a", 1), 1, alive);
+        r.record(&cmd("a", 2), 2, alive);
         let a = ControllerName::new("a").unwrap();
         assert_eq!(r.get(&a).unwrap().last_seq, 2);
         assert_eq!(r.get(&a).unwrap().last_torque_nm, 2.0);
+        // Seen last at 2 ns with a window of 10 ns.
         assert!(r.alive(&a, 12));
         assert!(!r.alive(&a, 13));
         let mut gone = Vec::new();
@@ -161,11 +173,14 @@ mod tests {
         assert!(r.get(&a).is_none());
         for i in 0..MAX_CONTROLLERS {
             assert_eq!(
-                r.record(&cmd(&format!("c{i}"), 20), alive),
+                r.record(&cmd(&format!("c{i}"), 20), 20, alive),
                 Recorded::Joined
             );
         }
-        assert_eq!(r.record(&cmd("one-too-many", 20), alive), Recorded::Full);
+        assert_eq!(
+            r.record(&cmd("one-too-many", 20), 20, alive),
+            Recorded::Full
+        );
         let names: Vec<String> = r.entries().iter().map(|e| e.name.to_string()).collect();
         let mut sorted = names.clone();
         sorted.sort();
