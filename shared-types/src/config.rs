@@ -183,9 +183,9 @@ pub struct PlantConfig {
     /// long [ms].
     #[serde(default = "default_transition_ms")]
     pub transition_ms: f64,
-    /// A controller that has sent no command for this long [ms, wall clock] is taken as
-    /// gone: it leaves `balance status` and cannot be swapped to. Wall-clock, so that a
-    /// shadow controller a few hundred ticks behind in a fast lockstep run is not dropped.
+    /// A controller that has sent no command for this long [ms, wall clock] and whose
+    /// process is gone leaves `balance status` (a live but silent one after ten times this:
+    /// hung). A slow but live shadow controller stays.
     #[serde(default = "default_liveness_ms")]
     pub liveness_ms: f64,
     /// RK4 steps per tick.
@@ -263,6 +263,10 @@ pub struct SensorConfig {
     pub v_quantum_mps: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wait: Option<WaitConfig>,
+    /// What `balance launch` does when the sensor-noise process fails. A restarted sensor
+    /// starts its noise sequence afresh (the run is no longer bit-reproducible), and the loop
+    /// resumes with the next tick; meanwhile the plant counts deadline misses and holds.
+    pub restart: Restart,
     /// Pin sensor-noise to this CPU.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cpu: Option<usize>,
@@ -280,6 +284,7 @@ impl Default for SensorConfig {
             pitch_rate_quantum_radps: 0.0,
             x_quantum_m: 0.0,
             v_quantum_mps: 0.0,
+            restart: Restart::OnFailure,
             wait: None,
             cpu: None,
         }

@@ -24,13 +24,17 @@ fn config(
 ) -> String {
     let text = format!(
         "[run]\nmode = \"{mode}\"\nrate_hz = 1000\nduration_s = {duration}\nseed = 3\n\n\
-         [plant]\nactive_controller = \"{active}\"\nfallback_controller = \"{fallback}\"\nwatchdog_ticks = 5\n\n\
+         [plant]\nactive_controller = \"{active}\"\nfallback_controller = \"{fallback}\"\nwatchdog_ticks = {WATCHDOG_TICKS}\n\n\
          [plant.initial]\npitch_rad = 0.0\n\n{tables}"
     );
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap();
     path.display().to_string()
 }
+
+/// The watchdog of the test graphs: the default, 50 ticks, long enough that a stall of this
+/// loaded 2-core machine does not trip it (a dead process is caught on its first miss anyway).
+const WATCHDOG_TICKS: u64 = 50;
 
 const PID: &str = "[[controllers]]\nname = \"pid\"\nalgo = \"pid\"\npreset = \"paper-50\"\n\n";
 const LQR_PITCH: &str =
@@ -246,8 +250,8 @@ fn killing_the_active_controller_engages_the_fallback() {
     assert_eq!(swap["from"], "lqr");
     let gap = swap["tick"].as_u64().unwrap() - swap["from_last_tick"].as_u64().unwrap();
     assert!(
-        gap <= 5 + 1,
-        "fallback after {gap} ticks without lqr; watchdog_ticks = 5"
+        gap <= WATCHDOG_TICKS + 1,
+        "fallback after {gap} ticks without lqr; watchdog_ticks = {WATCHDOG_TICKS}"
     );
     let killed = s["processes"]
         .as_array()

@@ -87,7 +87,20 @@ pub fn swap(args: SwapArgs) -> Result<ExitCode> {
     request.controller = args.controller;
     request.transition = args.transition as u32;
     request.at_tick = args.at_tick.unwrap_or(0);
-    let reply = call(&graph, services::CONTROL, request)?;
+    // A shadow controller a few ticks behind (a loaded machine) is refused with "try again";
+    // so try again, for up to a second, before reporting the refusal.
+    let start = std::time::Instant::now();
+    let reply = loop {
+        match call(&graph, services::CONTROL, request) {
+            Err(e)
+                if e.to_string().ends_with("try again")
+                    && start.elapsed() < Duration::from_secs(1) =>
+            {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            other => break other?,
+        }
+    };
     if let Some(s) = reply.get("scheduled") {
         println!(
             "swap to {} scheduled at tick {} ({})",

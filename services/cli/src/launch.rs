@@ -198,13 +198,17 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
 
     let mut restarts: std::collections::BTreeMap<String, u32> = Default::default();
     supervise(&mut procs, &mut |p| {
-        let policy = match p.role {
-            "controller" => config
-                .controllers
-                .iter()
-                .find(|c| c.name.as_str() == p.name)
-                .map(|c| c.restart),
-            _ => None,
+        let (policy, args) = match p.role {
+            "controller" => (
+                config
+                    .controllers
+                    .iter()
+                    .find(|c| c.name.as_str() == p.name)
+                    .map(|c| c.restart),
+                vec!["--name".to_string(), p.name.clone()],
+            ),
+            "sensor-noise" => (Some(config.sensor.restart), vec![]),
+            _ => (None, vec![]),
         };
         if policy != Some(Restart::OnFailure) {
             return None;
@@ -218,11 +222,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
             return None;
         }
         *count += 1;
-        match spawn(
-            "controller",
-            p.name.clone(),
-            vec!["--name".into(), p.name.clone()],
-        ) {
+        match spawn(p.role, p.name.clone(), args) {
             Ok(new) => {
                 eprintln!(
                     "balance: restarted {} {} (pid {}; restart {count} of {MAX_RESTARTS})",

@@ -201,8 +201,7 @@ impl<'c> Plant<'c> {
     fn fail_over(&mut self, ports: &Ports, k: u64, why: &str, active_usable: bool) {
         let from = self.authority.active();
         let fallback_alive = self.authority.fallback().is_some_and(|f| {
-            self.roster.alive(&f, time::now_nanos())
-                && self.roster.get(&f).is_some_and(|e| process_exists(e.pid))
+            self.roster.alive(&f) && self.roster.get(&f).is_some_and(|e| process_exists(e.pid))
         });
         let from_last = self.roster.get(&from).map(|e| e.last_seq);
         let to = self.authority.fail_over(k, fallback_alive, active_usable);
@@ -336,7 +335,7 @@ impl<'c> Plant<'c> {
         k: u64,
     ) -> Result<ControllerName, String> {
         let running = self.running_names();
-        if !to.is_valid() || !self.roster.alive(&to, time::now_nanos()) {
+        if !to.is_valid() || !self.roster.alive(&to) {
             return Err(format!(
                 "controller {:?} is not running; running: {running}",
                 to.as_str()
@@ -362,12 +361,11 @@ impl<'c> Plant<'c> {
     }
 
     fn running_names(&self) -> String {
-        let now = time::now_nanos();
         let names: Vec<String> = self
             .roster
             .entries()
             .into_iter()
-            .filter(|e| self.roster.alive(&e.name, now))
+            .filter(|e| self.roster.alive(&e.name))
             .map(|e| e.name.to_string())
             .collect();
         if names.is_empty() {
@@ -378,7 +376,6 @@ impl<'c> Plant<'c> {
     }
 
     fn status_json(&self, k: u64) -> serde_json::Value {
-        let now = time::now_nanos();
         let s = self.sim.state();
         let controllers: Vec<_> = self
             .roster
@@ -388,7 +385,7 @@ impl<'c> Plant<'c> {
                 json!({
                     "name": e.name.as_str(),
                     "pid": e.pid,
-                    "alive": self.roster.alive(&e.name, now),
+                    "alive": self.roster.alive(&e.name),
                     "active": e.name == self.authority.active(),
                     "last_tick": e.last_seq,
                     "last_torque_nm": e.last_torque_nm,
@@ -538,7 +535,7 @@ pub fn run(
                 }
             }
         }
-        plant.roster.expire(time::now_nanos(), |e| {
+        plant.roster.expire(time::now_nanos(), process_exists, |e| {
             let text = format!(
                 "controller {} (pid {}) left: nothing since tick {}",
                 e.name, e.pid, e.last_seq

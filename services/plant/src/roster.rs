@@ -88,17 +88,28 @@ impl Roster {
         self.entries.iter().flatten().find(|e| &e.name == name)
     }
 
-    /// Whether `name` has answered recently enough, seen from `now` [monotonic ns].
-    pub fn alive(&self, name: &ControllerName, now: u64) -> bool {
-        self.get(name)
-            .is_some_and(|e| e.last_seen_nanos + self.liveness_nanos >= now)
+    /// Whether `name` is in the roster (see [`Roster::expire`] for how it leaves).
+    pub fn alive(&self, name: &ControllerName) -> bool {
+        self.get(name).is_some()
     }
 
-    /// Removes the entries silent for longer than the liveness window; calls `left` for each.
-    pub fn expire(&mut self, now: u64, mut left: impl FnMut(&Entry)) {
+    /// Removes the entries that are gone: silent for longer than the liveness window with
+    /// their process gone (exited or killed), or silent for ten windows whatever the process
+    /// does (hung). A live process that is merely slow — a shadow controller descheduled on a
+    /// loaded machine, or behind in a fast lockstep run — stays. The process is probed only
+    /// for entries past the window. Calls `left` for each removed entry.
+    pub fn expire(
+        &mut self,
+        now: u64,
+        process_exists: impl Fn(u32) -> bool,
+        mut left: impl FnMut(&Entry),
+    ) {
         for slot in self.entries.iter_mut() {
             if let Some(e) = slot {
-                if e.last_seen_nanos + self.liveness_nanos < now {
+                let silent = now.saturating_sub(e.last_seen_nanos);
+                let gone = silent > self.liveness_nanos.saturating_mul(10)
+                    || (silent > self.liveness_nanos && !process_exists(e.pid));
+                if gone {
                     left(e);
                     *slot = None;
                 }
@@ -164,11 +175,18 @@ mod tests {
         let a = ControllerName::new("a").unwrap();
         assert_eq!(r.get(&a).unwrap().last_seq, 2);
         assert_eq!(r.get(&a).unwrap().last_torque_nm, 2.0);
-        // Seen last at 2 ns with a window of 10 ns.
-        assert!(r.alive(&a, 12));
-        assert!(!r.alive(&a, 13));
+        // Seen last at 2 ns with a window of 10 ns: a live process stays for ten windows, a
+        // dead one leaves after one.
         let mut gone = Vec::new();
-        r.expire(13, |e| gone.push(e.name));
+        r.expire(13, |_| true, |e| gone.push(e.name));
+        assert!(gone.is_empty() && r.alive(&a), "slow but alive");
+        r.expire(12, |_| false, |e| gone.push(e.name));
+        assert!(gone.is_empty(), "within the window");
+        r.expire(103, |_| true, |e| gone.push(e.name));
+        assert_eq!(gone, vec![a], "hung for ten windows");
+        r.record(&cmd("a", 3), 200, |_| true);
+        gone.clear();
+        r.expire(211, |_| false, |e| gone.push(e.name));
         assert_eq!(gone, vec![a]);
         assert!(r.get(&a).is_none());
         for i in 0..MAX_CONTROLLERS {
