@@ -111,3 +111,14 @@ pub fn alive(pid: u64) -> bool {
         Err(_) => false,
     }
 }
+
+/// `balance status --json` of a running graph, or `None` while it is not up (yet).
+pub fn status(domain: &str) -> Option<Value> {
+    let out = run(
+        &["status", "--domain", domain, "--json"],
+        Duration::from_secs(20),
+    );
+    out.status
+        .success()
+        .then(|| serde_json::from_slice(&out.stdout).unwrap())
+}

@@ -10,16 +10,6 @@ use crate::common::*;
 
 const LIMIT: Duration = Duration::from_secs(90);
 
-fn status(domain: &str) -> Option<Value> {
-    let out = run(
-        &["status", "--domain", domain, "--json"],
-        Duration::from_secs(20),
-    );
-    out.status
-        .success()
-        .then(|| serde_json::from_slice(&out.stdout).unwrap())
-}
-
 #[test]
 fn killed_sensor_noise_is_restarted_and_the_loop_resumes() {
     let d = domain("kill-sensor");

@@ -42,16 +42,6 @@ const LQR_PITCH: &str =
 const LQR_FULL: &str = "[[controllers]]\nname = \"lqr\"\nalgo = \"lqr\"\npreset = \"full\"\n\n";
 const FUZZY: &str = "[[controllers]]\nname = \"fuzzy\"\nalgo = \"fuzzy\"\npreset = \"paper\"\n\n";
 
-fn status(domain: &str) -> Option<Value> {
-    let out = run(
-        &["status", "--domain", domain, "--json"],
-        Duration::from_secs(20),
-    );
-    out.status
-        .success()
-        .then(|| serde_json::from_slice(&out.stdout).unwrap())
-}
-
 /// Polls `balance status` until `pred` holds (or fails the test after `limit`).
 fn wait_status(domain: &str, limit: Duration, what: &str, pred: impl Fn(&Value) -> bool) -> Value {
     let start = Instant::now();
