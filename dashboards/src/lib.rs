@@ -10,9 +10,13 @@
 //!   colour per controller (the same colour in every view), for putting controllers side by
 //!   side.
 //!
+//! `balance compare` writes recordings of finished runs with a dashboard of their own
+//! ([`compare::runs`]): every run's pitch, torque, position and cost, one colour per run.
+//!
 //! Colours follow the order of the controllers given ([`controller_color`]), so a
 //! configuration always gives the same picture.
 
+pub mod compare;
 pub mod paths;
 
 use rerun::blueprint::components::PanelState;
@@ -24,7 +28,8 @@ use rerun::{Color, SeriesLines};
 
 /// Distinct colours, in the order controllers get them (sRGB). Chosen to stay apart for
 /// the common forms of colour blindness; after the last one the list starts over.
-const PALETTE: [[u8; 3]; 8] = [
+/// Twelve, so that `balance compare --paper` (eleven controllers) repeats none.
+const PALETTE: [[u8; 3]; 12] = [
     [31, 119, 220],  // blue
     [230, 140, 20],  // orange
     [40, 160, 90],   // green
@@ -33,6 +38,10 @@ const PALETTE: [[u8; 3]; 8] = [
     [140, 100, 60],  // brown
     [20, 170, 190],  // teal
     [110, 110, 110], // grey
+    [200, 180, 0],   // olive yellow
+    [0, 80, 50],     // dark green
+    [250, 120, 170], // pink
+    [40, 40, 130],   // navy
 ];
 
 /// Colour of truth in truth-vs-measurement plots; measurements get [`MEASURED_COLOR`].
@@ -44,7 +53,7 @@ pub fn controller_color(index: usize) -> [u8; 3] {
     PALETTE[index % PALETTE.len()]
 }
 
-fn line(color: [u8; 3], name: &str) -> SeriesLines {
+pub(crate) fn line(color: [u8; 3], name: &str) -> SeriesLines {
     let [r, g, b] = color;
     SeriesLines::new()
         .with_colors([Color::from_rgb(r, g, b)])

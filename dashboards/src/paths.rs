@@ -59,6 +59,20 @@ pub fn controller_cost(name: &str) -> String {
     format!("{COST_CONTROLLER}/{name}")
 }
 
+/// Parent of the runs of a comparison recording (`balance compare`'s `compare.rrd`); each
+/// run's quantities sit under `/compare/<controller>/`, see [`compare_run`].
+pub const COMPARE: &str = "/compare";
+
+/// The quantities of a comparison run, with their units: true pitch [rad], applied torque
+/// [N·m], axle position x [m], running cost J (as [`COST_APPLIED`]).
+pub const COMPARE_QUANTITIES: [&str; 4] = ["pitch", "torque", "x", "cost"];
+
+/// `/compare/<name>/<quantity>`: one quantity of the comparison run of controller `name`
+/// (the controller's name as `balance compare` derived it, e.g. `lqr-q1r1`).
+pub fn compare_run(name: &str, quantity: &str) -> String {
+    format!("{COMPARE}/{name}/{quantity}")
+}
+
 /// Every path a run with `controllers` writes, in a stable order (for docs and tests).
 pub fn all(controllers: &[&str]) -> Vec<String> {
     let mut paths: Vec<String> = [

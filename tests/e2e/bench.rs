@@ -61,4 +61,10 @@ fn quick_bench_reports_every_figure() {
             "{run}"
         );
     }
+    let compare = r["compare"].as_array().unwrap();
+    assert_eq!(compare.len(), 2, "1 and 10 kHz: {compare:?}");
+    for run in compare {
+        assert_eq!(run["controllers"], 11, "{run}");
+        assert!(run["wall_s"].as_f64().unwrap() > 0.0, "{run}");
+    }
 }

@@ -4,6 +4,7 @@
 mod bench;
 mod browser;
 mod common;
+mod compare;
 mod faults;
 mod graph;
 mod layering;

@@ -13,7 +13,9 @@
 //! 5. realtime 1 kHz with `event` waits, ring and graph (the CPU bar);
 //! 6. the Rerun logger writing every sample to an `.rrd` (no live view): realtime at 1 and
 //!    10 kHz and lockstep, with the default three controllers: samples/s, rows/s, its CPU
-//!    share and any sample it lost. Every other graph run has no logger (`--viewer none`).
+//!    share and any sample it lost. Every other graph run has no logger (`--viewer none`);
+//! 7. `balance compare --paper` (eleven graphs, 5 s simulated each, every output file) at 1
+//!    and 10 kHz: wall time.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -52,6 +54,9 @@ pub struct BenchArgs {
     /// Only the logger's runs (step 6).
     #[arg(long)]
     pub logger_only: bool,
+    /// Only the comparison's runs (step 7).
+    #[arg(long, conflicts_with = "logger_only")]
+    pub compare_only: bool,
 }
 
 const STRATEGIES: [WaitStrategy; 3] = [
@@ -301,6 +306,17 @@ pub fn bench(args: BenchArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
 
+    if args.compare_only {
+        report.insert("compare".into(), compare_runs(args.quick, &progress)?);
+        let report = Value::Object(report);
+        if args.json {
+            println!("{report}");
+        } else {
+            print!("{}", render_compare(&report));
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+
     let mut lockstep = serde_json::Map::new();
     let mut ring_fast = serde_json::Map::new();
     for wait in STRATEGIES {
@@ -373,6 +389,7 @@ pub fn bench(args: BenchArgs) -> Result<ExitCode> {
         "logger".into(),
         logger_runs(rt_secs, lock_ticks, &progress)?,
     );
+    report.insert("compare".into(), compare_runs(args.quick, &progress)?);
     report.insert("quick".into(), json!(args.quick));
     let report = Value::Object(report);
 
@@ -459,6 +476,68 @@ fn render(r: &Value) -> String {
     }
     let _ = writeln!(t);
     t.push_str(&render_logger(r));
+    let _ = writeln!(t);
+    t.push_str(&render_compare(r));
+    t
+}
+
+/// `balance compare --paper` on `recovery` at 1 and 10 kHz, as a user runs it (plots and
+/// recording included); the wall time of each. `quick`: 0.5 s simulated instead of 5 s.
+fn compare_runs(quick: bool, progress: &dyn Fn(&str)) -> Result<Value> {
+    let secs = if quick { 0.5 } else { 5.0 };
+    let mut runs = Vec::new();
+    for rate in [1000.0, 10000.0] {
+        progress(&format!(
+            "compare --paper, recovery, {rate} Hz, {secs} s each"
+        ));
+        let out = std::env::temp_dir().join(format!("balance-bench-compare-{}", Domain::fresh()));
+        let started = std::time::Instant::now();
+        let status = std::process::Command::new(exe()?)
+            .args(["compare", "--paper", "--scenario", "recovery"])
+            .arg("--rate-hz")
+            .arg(rate.to_string())
+            .arg("--duration")
+            .arg(secs.to_string())
+            .arg("--out")
+            .arg(&out)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .context("cannot start balance compare")?;
+        let wall_s = started.elapsed().as_secs_f64();
+        let _ = std::fs::remove_dir_all(&out);
+        anyhow::ensure!(
+            status.success(),
+            "balance compare --paper at {rate} Hz failed: {status}"
+        );
+        runs.push(json!({
+            "rate_hz": rate,
+            "controllers": crate::compare::scenario::PAPER.len(),
+            "simulated_s_each": secs,
+            "wall_s": wall_s,
+        }));
+    }
+    Ok(Value::Array(runs))
+}
+
+fn render_compare(r: &Value) -> String {
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "| compare --paper (recovery) | controllers | simulated s each | wall time [s] |"
+    );
+    let _ = writeln!(t, "|---|---|---|---|");
+    for run in r["compare"].as_array().cloned().unwrap_or_default() {
+        let _ = writeln!(
+            t,
+            "| {:.0} Hz | {} | {} | {:.1} |",
+            f(&run["rate_hz"]),
+            run["controllers"],
+            run["simulated_s_each"],
+            f(&run["wall_s"]),
+        );
+    }
     t
 }
 

@@ -1,7 +1,9 @@
 //! The command line: argument parsing, config loading with overrides, the launcher, and the
 //! thin entry points of each role. This crate is a leaf: nothing depends on it.
 
+pub mod autotune;
 pub mod bench;
+pub mod compare;
 pub mod control;
 pub mod design;
 pub mod launch;
@@ -51,6 +53,12 @@ pub enum Command {
     Reset(control::ResetArgs),
     /// Show a running graph: controllers, the active one, ticks, misses, the last swap.
     Status(control::StatusArgs),
+    /// Run controllers through the same scenario, each in a lockstep graph of its own, and
+    /// write metrics (md, csv, json), PNG plots and a Rerun recording.
+    Compare(compare::CompareArgs),
+    /// Search a controller's gains that minimise J on a scenario without falling, every
+    /// candidate through the lockstep graph; prints a preset and a before/after table.
+    Autotune(autotune::AutotuneArgs),
     /// Print or check configurations.
     #[command(subcommand)]
     Config(ConfigCommand),
@@ -242,6 +250,8 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Doctor(args) => roles::doctor(&args.domain),
         Command::Clean(args) => roles::clean(&args.domain),
         Command::Bench(args) => bench::bench(args),
+        Command::Compare(args) => compare::compare(args),
+        Command::Autotune(args) => autotune::autotune(args),
         Command::BenchRing(args) => ring::ring(args),
         Command::Gains(command) => design::gains(command),
         Command::Surface(command) => design::surface(command),
