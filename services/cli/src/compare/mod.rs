@@ -47,7 +47,7 @@ pub struct CompareArgs {
     pub paper: bool,
     #[command(flatten)]
     pub setup: SetupArgs,
-    /// Output folder (created; files of an earlier comparison in it are replaced).
+    /// Output folder (created; files of the same names in it are replaced).
     #[arg(long)]
     pub out: PathBuf,
     /// Runs at once [default: the number of CPUs].

@@ -95,7 +95,10 @@ pub fn draw(
         .map_err(|e| err(&e))?;
     for c in curves {
         let [r, g, b] = c.color;
-        let style = RGBColor(r, g, b).stroke_width(2);
+        // One pixel wide: plotters draws wider polylines with miter spikes at sharp turns,
+        // which a chattering torque is full of.
+        let style = RGBColor(r, g, b).stroke_width(1);
+        let legend = RGBColor(r, g, b).stroke_width(3);
         let clamp = |(t, y): (f64, f64)| (t, y.clamp(y_range.0, y_range.1));
         chart
             .draw_series(LineSeries::new(
@@ -104,7 +107,7 @@ pub fn draw(
             ))
             .map_err(|e| err(&e))?
             .label(c.label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], legend));
     }
     chart
         .configure_series_labels()
@@ -140,11 +143,15 @@ fn symmetric(peak: f64) -> (f64, f64) {
 
 /// `pitch.png`, `torque.png` and `position.png` in `dir`; returns their paths.
 pub fn plot_all(plan: &Plan, runs: &[Run], dir: &Path) -> Result<Vec<PathBuf>> {
-    let ok: Vec<(usize, &Run)> = runs
+    // The busiest curves first, so a torque chattering between the limits does not hide the
+    // others under it (legend order follows); ties keep the comparison's order.
+    let mut ok: Vec<(usize, &Run)> = runs
         .iter()
         .enumerate()
         .filter(|(_, r)| r.outcome.is_ok())
         .collect();
+    let effort = |r: &Run| r.outcome.as_ref().map_or(0.0, |(_, m)| m.effort_nm2_s);
+    ok.sort_by(|a, b| effort(b.1).total_cmp(&effort(a.1)).then(a.0.cmp(&b.0)));
     let label = |r: &Run| {
         let (_, m) = r.outcome.as_ref().unwrap();
         match m.time_to_fall_s {
