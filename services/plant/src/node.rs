@@ -552,8 +552,22 @@ pub fn run(
         if last {
             tick_flags |= flags::FINAL;
         }
-        if !last && plant.sim.apply_due_pushes(t_secs) != 0.0 {
+        let scheduled_ns = if last {
+            0.0
+        } else {
+            plant.sim.apply_due_pushes(t_secs)
+        };
+        if scheduled_ns != 0.0 {
             tick_flags |= flags::PUSHED;
+            // Reported like a push asked for on the control plane, so that an observer (the
+            // logger's push arrow) sees both with their impulse.
+            plant.emit(
+                &ports,
+                EventKind::Push,
+                k,
+                &format!("push {scheduled_ns} N·s at tick {k} (scheduled)"),
+                |e| e.value = scheduled_ns,
+            );
         }
         if plant.sim.fallen_at_tick().is_some() {
             tick_flags |= flags::FALLEN;
