@@ -45,6 +45,99 @@ pub const EVENTS: &str = "/events";
 /// The logger's own reports: sequence gaps as they are found, and its counts at the end.
 pub const LOGGER: &str = "/logger";
 
+/// Root of the live run's robot in 3D (its parts are [`robot3d`]'s paths under it). Apart
+/// from `/robot`, whose scalars a 3D view would otherwise take in.
+pub const ROBOT3D: &str = "/robot3d";
+
+/// The robot in 3D under a root: [`ROBOT3D`] in a live run, one root per robot in a
+/// recording that shows several (e.g. `/compare/<label>/robot`). Frame: x forward along the
+/// track, y to the robot's left (the axle's axis), z up (right-handed; the root carries
+/// `ViewCoordinates` RIGHT_HAND_Z_UP), metres; 0 is the track's start, on the ground.
+///
+/// Per tick (on both timelines): the [`axle`]'s translation, the [`chassis`]'s and the
+/// wheels' rotations and the [`torque`] arrow. Logged once (static): the root's translation
+/// across the track (the robot's offset in y), the geometry (chassis box, wheel cylinders,
+/// spokes, the track) and the colours. A push draws the [`push`] arrow for a moment.
+pub mod robot3d {
+    /// Length of the [`torque`] arrow per unit of applied torque [m per N·m].
+    pub const TORQUE_ARROW_M_PER_NM: f64 = 0.25;
+    /// Length of the [`push`] arrow per unit of impulse [m per N·s].
+    pub const PUSH_ARROW_M_PER_NS: f64 = 2.0;
+    /// How long the [`push`] arrow stays after a push [s of simulated time].
+    pub const PUSH_SHOWN_S: f64 = 0.25;
+
+    /// Half the length of the [`track`] drawn under the robot [m].
+    pub const TRACK_HALF_LENGTH_M: f64 = 0.5;
+
+    /// The track (static): a line on the ground along x from −[`TRACK_HALF_LENGTH_M`] to
+    /// +[`TRACK_HALF_LENGTH_M`], with a mark every 0.1 m, so that travel shows (and the
+    /// viewer frames the robot with room around it).
+    pub fn track(root: &str) -> String {
+        format!("{root}/track")
+    }
+
+    /// The axle's centre: translation `(x, 0, r)` [m] from the root, per tick (x the plant's
+    /// axle position, r the wheel radius). No rotation: the parts below turn on their own.
+    pub fn axle(root: &str) -> String {
+        format!("{root}/axle")
+    }
+
+    /// The chassis (body): rotation about the axle's axis (+y) by the plant's pitch [rad],
+    /// per tick, so a positive pitch leans it forward (+x); a box whose centre, the body's
+    /// centre of mass, sits l above the axle.
+    pub fn chassis(root: &str) -> String {
+        format!("{}/chassis", axle(root))
+    }
+
+    /// The left wheel (+y side): rotation about +y by `x / r` [rad], per tick, wrapped to
+    /// (−π, π]: rolling forward turns it positively. A cylinder of the wheel's radius and width.
+    pub fn wheel_left(root: &str) -> String {
+        format!("{}/wheel_left", axle(root))
+    }
+
+    /// The right wheel (−y side), turning as [`wheel_left`].
+    pub fn wheel_right(root: &str) -> String {
+        format!("{}/wheel_right", axle(root))
+    }
+
+    /// A spoke on the outer face of `wheel` (one of [`wheel_left`], [`wheel_right`]), so that
+    /// its rotation shows (static geometry).
+    pub fn spoke(wheel: &str) -> String {
+        format!("{wheel}/spoke")
+    }
+
+    /// The torque applied over the tick, as an arrow from the axle's centre along x (the way
+    /// it drives the robot): [`TORQUE_ARROW_M_PER_NM`] × τ [m], per tick, aligned with
+    /// `/torque/applied` (tick k shows the torque applied over tick k).
+    pub fn torque(root: &str) -> String {
+        format!("{}/torque", axle(root))
+    }
+
+    /// A push: an arrow in the body's frame ending at the centre of mass, along the body's x
+    /// axis, [`PUSH_ARROW_M_PER_NS`] × impulse [m]; logged at the push's tick and cleared
+    /// [`PUSH_SHOWN_S`] later.
+    pub fn push(root: &str) -> String {
+        format!("{}/push", chassis(root))
+    }
+
+    /// Every path of a robot under `root`, in a stable order.
+    pub fn all(root: &str) -> Vec<String> {
+        let (left, right) = (wheel_left(root), wheel_right(root));
+        vec![
+            root.to_owned(),
+            track(root),
+            axle(root),
+            chassis(root),
+            spoke(&left),
+            spoke(&right),
+            left,
+            right,
+            torque(root),
+            push(root),
+        ]
+    }
+}
+
 /// The torque `name` commanded for the tick [N·m], before the plant's saturation; every
 /// controller has one, active or in shadow mode.
 pub fn controller_torque(name: &str) -> String {
@@ -83,6 +176,7 @@ pub fn all(controllers: &[&str]) -> Vec<String> {
         paths.push(controller_torque(name));
         paths.push(controller_cost(name));
     }
+    paths.extend(robot3d::all(ROBOT3D));
     paths
 }
 
@@ -102,6 +196,27 @@ mod tests {
         ] {
             assert_eq!(controller_torque(name), torque);
             assert_eq!(controller_cost(name), cost);
+        }
+    }
+
+    #[test]
+    fn robot_parts_sit_under_their_root() {
+        for root in [ROBOT3D, "/compare/lqr/robot"] {
+            for (path, expect) in [
+                (robot3d::track(root), "/track"),
+                (robot3d::axle(root), "/axle"),
+                (robot3d::chassis(root), "/axle/chassis"),
+                (robot3d::wheel_left(root), "/axle/wheel_left"),
+                (robot3d::wheel_right(root), "/axle/wheel_right"),
+                (
+                    robot3d::spoke(&robot3d::wheel_right(root)),
+                    "/axle/wheel_right/spoke",
+                ),
+                (robot3d::torque(root), "/axle/torque"),
+                (robot3d::push(root), "/axle/chassis/push"),
+            ] {
+                assert_eq!(path, format!("{root}{expect}"));
+            }
         }
     }
 

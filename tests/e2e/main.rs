@@ -9,6 +9,7 @@ mod graph;
 mod layering;
 mod logger;
 mod presets;
+mod robot;
 mod rrd;
 mod security;
 mod swap;

@@ -1,5 +1,6 @@
 //! Reading a `.rrd` back with Rerun's own dataframe API, for the logger's tests: which
-//! entities a recording has, and one entity's values per tick.
+//! entities a recording has, and one entity's values per tick (scalars, texts, or any
+//! component's batch read by the caller).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -130,6 +131,21 @@ impl Recording {
             );
         }
         out
+    }
+
+    /// Every row of one component of `entity` (the column whose name ends with `component`,
+    /// e.g. `Transform3D:translation`) with its tick, in tick order: `read` gets the row's
+    /// batch, which may be empty (a cleared arrow).
+    pub fn batches_of<T>(
+        &self,
+        entity: &str,
+        component: &str,
+        mut read: impl FnMut(&dyn Array) -> T,
+    ) -> Vec<(i64, T)> {
+        self.rows(entity, component, |a, _| Some(read(a)))
+            .into_iter()
+            .map(|(tick, _, v)| (tick, v))
+            .collect()
     }
 
     /// The texts of `entity` (a text log or document), with their ticks.

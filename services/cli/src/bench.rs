@@ -535,9 +535,9 @@ fn markdown(table: &str) -> String {
          - **Logger**: the default graph (LQR active, PID and fuzzy in shadow) with `balance\n\
            logger` writing every sample to an `.rrd` (`--viewer none --save`). samples/s = distinct\n\
            messages received (state, measurement, 3 commands per tick) / the plant's loop time;\n\
-           rows/s = Rerun rows written (16 scalar entities per tick); CPU share as above, for the\n\
-           logger alone (Rerun's encoder and file writer threads included). Every other graph run\n\
-           above has no logger.\n\n\
+           rows/s = Rerun rows written (16 scalar entities, the robot's pose and its torque arrow\n\
+           per tick); CPU share as above, for the logger alone (Rerun's encoder and file writer\n\
+           threads included). Every other graph run above has no logger.\n\n\
          ## Figures\n\n{table}"
     ,
         today_utc()

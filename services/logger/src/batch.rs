@@ -1,12 +1,17 @@
 //! Columnar batches: what the receive loop hands to a sink's writer thread. Per-tick values
 //! are gathered per entity as columns (tick, sim_time, value) and sent with one
 //! `send_columns` call per entity and batch, so full-rate data costs one Rerun chunk per
-//! entity every flush instead of one log call per sample.
+//! entity every flush instead of one log call per sample. The robot in 3D rides along as
+//! rows of poses, torques and pushes, turned into its columns by [`crate::robot`] on the
+//! writer thread.
 
 use std::sync::Arc;
 
 use balance_dashboards::paths;
-use rerun::{RecordingStream, RecordingStreamError, Scalars, TextDocument, TextLog, TimeColumn};
+use balance_types::{RobotModel, StateVec};
+use rerun::{RecordingStream, RecordingStreamResult, Scalars, TextDocument, TextLog, TimeColumn};
+
+use crate::robot::{self, PushArrow, Stamp};
 
 /// The samples of one scalar entity gathered since the last flush.
 #[derive(Debug, Default, Clone, PartialEq)]
@@ -58,29 +63,60 @@ pub struct Text {
     pub text: String,
 }
 
+/// The robot's rows gathered since the last flush (drawn at [`paths::ROBOT3D`]).
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct RobotRows {
+    /// The plant's state `[x, v, pitch, pitch rate]` at each tick.
+    pub poses: Vec<(Stamp, StateVec)>,
+    /// The torque applied over each tick [N·m].
+    pub torques: Vec<(Stamp, f64)>,
+    pub pushes: Vec<PushArrow>,
+}
+
+impl RobotRows {
+    fn rows(&self) -> u64 {
+        (self.poses.len() + self.torques.len() + self.pushes.len()) as u64
+    }
+
+    fn is_empty(&self) -> bool {
+        self.rows() == 0
+    }
+
+    fn write(self, rec: &RecordingStream, model: &RobotModel) -> RecordingStreamResult<()> {
+        let root = paths::ROBOT3D;
+        robot::send_pose_columns(rec, root, model, &self.poses)?;
+        robot::send_torque_columns(rec, root, &self.torques)?;
+        robot::send_push_columns(rec, root, model, &self.pushes)
+    }
+}
+
 /// Everything one sink gets at one flush.
 #[derive(Debug, Default)]
 pub struct Batch {
     pub scalars: Vec<(Arc<str>, Column)>,
     pub texts: Vec<Text>,
+    pub robot: RobotRows,
 }
 
 impl Batch {
-    /// Samples in the batch (scalar rows plus text entries).
+    /// Rows in the batch (scalar rows, text entries and the robot's rows).
     pub fn rows(&self) -> u64 {
         self.scalars
             .iter()
             .map(|(_, c)| c.len() as u64)
             .sum::<u64>()
             + self.texts.len() as u64
+            + self.robot.rows()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.scalars.is_empty() && self.texts.is_empty()
+        self.scalars.is_empty() && self.texts.is_empty() && self.robot.is_empty()
     }
 
-    /// Sends the batch to `rec`: one `send_columns` per scalar entity and per text entity.
-    pub fn write(self, rec: &RecordingStream) -> Result<(), RecordingStreamError> {
+    /// Sends the batch to `rec`: one `send_columns` per scalar entity, per text entity and per
+    /// part of the robot (`model` gives its dimensions).
+    pub fn write(self, rec: &RecordingStream, model: &RobotModel) -> RecordingStreamResult<()> {
+        self.robot.write(rec, model)?;
         for (path, column) in self.scalars {
             let Column {
                 ticks,
@@ -147,11 +183,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn rows_count_scalars_and_texts() {
+    fn rows_count_scalars_texts_and_the_robot() {
         let mut c = Column::default();
         for k in 0..3 {
             c.push(k, k * 100, k as f64);
         }
+        let at = |k: u64| Stamp::new(k, k * 100);
         let batch = Batch {
             scalars: vec![
                 (Arc::from(paths::PITCH_TRUE), c.clone()),
@@ -164,12 +201,17 @@ mod tests {
                 kind: TextKind::Log("INFO"),
                 text: "push".into(),
             }],
+            robot: RobotRows {
+                poses: (0..3).map(|k| (at(k), [0.0, 0.0, 0.1, 0.0])).collect(),
+                torques: (0..2).map(|k| (at(k), 0.2)).collect(),
+                pushes: vec![PushArrow::new(at(1), 0.05, 100)],
+            },
         };
-        assert_eq!(batch.rows(), 7);
+        assert_eq!(batch.rows(), 7 + 3 + 2 + 1);
         let (rec, storage) = rerun::RecordingStreamBuilder::new("balance-test")
             .memory()
             .unwrap();
-        batch.write(&rec).unwrap();
+        batch.write(&rec, &RobotModel::default()).unwrap();
         rec.flush_blocking().unwrap();
         assert!(!storage.take().is_empty());
     }

@@ -9,12 +9,17 @@
 //! backpressure stays on the writer threads ([`sink`]). Every sequence gap is counted
 //! ([`gaps`]) and reported, on stderr, on the `/logger` entity and in `--stats-out`.
 //!
+//! The robot in 3D ([`robot`]) is drawn at [`balance_dashboards::paths::ROBOT3D`] from the
+//! plant's states, pushes and applied torques, by the same functions another recording (the
+//! comparison's) uses.
+//!
 //! The loop lives in `node.rs`; [`run`] is its entry point.
 
 pub mod batch;
 pub mod cost;
 pub mod gaps;
 mod node;
+pub mod robot;
 pub mod sink;
 
 use std::collections::BTreeMap;

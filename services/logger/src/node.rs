@@ -6,7 +6,9 @@
 //!
 //! Per-tick values go to the entity paths of [`balance_dashboards::paths`]; the plant's
 //! state `k` reports the torque applied over tick `k − 1`, which is logged at tick `k − 1`,
-//! so `/torque/applied` and `/torque/controller/<active>` line up tick for tick.
+//! so `/torque/applied` and `/torque/controller/<active>` line up tick for tick (and so does
+//! the robot's torque arrow). Each state also poses the robot in 3D, and each push event
+//! draws its arrow.
 //!
 //! The run ends for the logger with the plant's `FINAL` state, once the final tick's
 //! measurement and commands are in (or nothing arrived for [`QUIET_NANOS`]), or
@@ -23,12 +25,14 @@ use balance_ipc::{signal, time, Graph, IpcError, Subscriber};
 use balance_types::msg::flags;
 use balance_types::{
     services, Command, Config, ControllerName, Domain, Event, EventKind, Measurement, PlantState,
+    StateVec,
 };
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::batch::{Batch, Column, Text, TextKind};
+use crate::batch::{Batch, Column, RobotRows, Text, TextKind};
 use crate::cost::{CostWeights, StateTerms};
 use crate::gaps::{Seen, SeqTracker};
+use crate::robot::{PushArrow, Stamp};
 use crate::sink::{RecordingId, Sinks, Writer};
 use crate::{LoggerError, LoggerOptions, LoggerStats, SinkStats};
 
@@ -73,11 +77,12 @@ const FIXED: [&str; 10] = [
     paths::COST_APPLIED,
 ];
 
-/// Columns and texts gathered for one sink since its last flush.
+/// Columns, texts and robot rows gathered for one sink since its last flush.
 #[derive(Default)]
 struct Pending {
     columns: Vec<Column>,
     texts: Vec<Text>,
+    robot: RobotRows,
 }
 
 impl Pending {
@@ -92,6 +97,7 @@ impl Pending {
         Batch {
             scalars,
             texts: std::mem::take(&mut self.texts),
+            robot: std::mem::take(&mut self.robot),
         }
     }
 }
@@ -121,6 +127,37 @@ impl Recorder {
             if tick.is_multiple_of(self.decimate) {
                 l.columns[series].push(tick, sim_nanos, value);
             }
+        }
+    }
+
+    /// Poses the robot at `at` (the live view only at its decimated ticks, as the scalars).
+    fn pose(&mut self, at: Stamp, state: StateVec) {
+        if let Some(f) = &mut self.file {
+            f.robot.poses.push((at, state));
+        }
+        if let Some(l) = &mut self.live {
+            if (at.tick as u64).is_multiple_of(self.decimate) {
+                l.robot.poses.push((at, state));
+            }
+        }
+    }
+
+    /// The torque arrow at `at`: the torque applied over that tick [N·m].
+    fn torque(&mut self, at: Stamp, torque_nm: f64) {
+        if let Some(f) = &mut self.file {
+            f.robot.torques.push((at, torque_nm));
+        }
+        if let Some(l) = &mut self.live {
+            if (at.tick as u64).is_multiple_of(self.decimate) {
+                l.robot.torques.push((at, torque_nm));
+            }
+        }
+    }
+
+    /// A push arrow; rare, so both sinks get every one.
+    fn push(&mut self, push: PushArrow) {
+        for p in [&mut self.file, &mut self.live].into_iter().flatten() {
+            p.robot.pushes.push(push);
         }
     }
 
@@ -225,12 +262,18 @@ impl Logger {
         ] {
             self.rec.scalar(series, k, t, v);
         }
+        self.rec.pose(
+            Stamp::new(k, t),
+            [s.x_m, s.v_mps, s.pitch_rad, s.pitch_rate_radps],
+        );
         let dt = self.dt_secs();
         if k > 0 && self.state.first_seq != Some(k) {
             // State k carries the torque applied over tick k − 1.
             let prev_nanos = t.saturating_sub(self.tick_nanos);
             self.rec
                 .scalar(TORQUE_APPLIED, k - 1, prev_nanos, s.applied_torque_nm);
+            self.rec
+                .torque(Stamp::new(k - 1, prev_nanos), s.applied_torque_nm);
             self.cost_applied += self.terms.get(k - 1).unwrap_or(0.0)
                 + self.weights.control_term(s.applied_torque_nm, dt);
         }
@@ -312,6 +355,10 @@ impl Logger {
             | EventKind::Reset
             | EventKind::Joined => "INFO",
         };
+        if kind == EventKind::Push && e.value.is_finite() {
+            let at = Stamp::new(e.seq, e.sim_time_nanos);
+            self.rec.push(PushArrow::new(at, e.value, self.tick_nanos));
+        }
         let text = match (e.text(), e.controller.is_valid()) {
             ("", true) => format!("{}: {}", kind.name(), e.controller.as_str()),
             ("", false) => kind.name().to_owned(),
@@ -398,7 +445,7 @@ pub fn run(
         id: domain.as_str().to_owned(),
         name: format!("balance {domain}"),
     };
-    let mut sinks = Sinks::open(&opts.viewer, opts.save.as_ref(), &id, &names)?;
+    let mut sinks = Sinks::open(&opts.viewer, opts.save.as_ref(), &id, &names, &config.model)?;
     let decimate = opts
         .decimate
         .unwrap_or_else(|| (config.run.rate_hz / LIVE_RATE_HZ).ceil().max(1.0) as u32)

@@ -18,9 +18,12 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use balance_dashboards::paths;
+use balance_types::RobotModel;
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
 use crate::batch::Batch;
+use crate::robot::{self, RobotStyle};
 use crate::LoggerError;
 
 /// Bytes of live data the embedded gRPC server keeps for viewers that connect late; beyond
@@ -95,18 +98,23 @@ pub struct Writer {
 }
 
 impl Writer {
+    /// Starts the writer of `rec`, first logging the robot's static geometry (its
+    /// dimensions from `model`) to it.
     fn start(
         name: &'static str,
         rec: RecordingStream,
         capacity: usize,
         flush_timeout: Duration,
+        model: RobotModel,
     ) -> Result<Self, LoggerError> {
+        robot::log_robot_static(&rec, paths::ROBOT3D, &model, &RobotStyle::default())
+            .map_err(|e| LoggerError::Sink(format!("the {name} sink refused the robot: {e}")))?;
         let (queue, rx) = sync_channel::<Batch>(capacity);
         let counts = Arc::new(WriterCounts::default());
         let c = counts.clone();
         let thread = std::thread::Builder::new()
             .name(format!("logger-{name}"))
-            .spawn(move || write_loop(name, rec, rx, &c, flush_timeout))
+            .spawn(move || write_loop(name, rec, rx, &c, flush_timeout, &model))
             .map_err(|e| LoggerError::Sink(format!("cannot start the {name} writer: {e}")))?;
         Ok(Self {
             name,
@@ -154,10 +162,11 @@ fn write_loop(
     rx: Receiver<Batch>,
     counts: &WriterCounts,
     flush_timeout: Duration,
+    model: &RobotModel,
 ) {
     for batch in rx {
         let rows = batch.rows();
-        match batch.write(&rec) {
+        match batch.write(&rec, model) {
             Ok(()) => counts.written.fetch_add(rows, Ordering::Relaxed),
             Err(e) => {
                 eprintln!("logger: the {name} sink refused a batch of {rows} rows: {e}");
@@ -221,11 +230,13 @@ pub struct Sinks {
 }
 
 impl Sinks {
+    /// Opens the sinks of a run with `controllers` (for the dashboards) whose robot is `model`.
     pub fn open(
         viewer: &Viewer,
         save: Option<&PathBuf>,
         id: &RecordingId,
         controllers: &[&str],
+        model: &RobotModel,
     ) -> Result<Self, LoggerError> {
         let sink_err = |what: String| {
             move |e: &dyn std::fmt::Display| LoggerError::Sink(format!("{what}: {e}"))
@@ -238,7 +249,7 @@ impl Sinks {
                         path.display()
                     ))(&e)
                 })?;
-                Some(Writer::start("file", rec, 256, Duration::MAX)?)
+                Some(Writer::start("file", rec, 256, Duration::MAX, *model)?)
             }
             None => None,
         };
@@ -275,7 +286,7 @@ impl Sinks {
                 let rec = builder(id, controllers)
                     .set_sinks(vec![Box::new(grpc) as Box<dyn rerun::sink::LogSink>])
                     .map_err(|e| sink_err("cannot open the live recording".into())(&e))?;
-                Some(Writer::start("live", rec, 32, LIVE_FLUSH_TIMEOUT)?)
+                Some(Writer::start("live", rec, 32, LIVE_FLUSH_TIMEOUT, *model)?)
             }
             Viewer::Spawn => {
                 let rec = builder(id, controllers).spawn().map_err(|e| {
@@ -285,7 +296,7 @@ impl Sinks {
                             .into(),
                     )(&e)
                 })?;
-                Some(Writer::start("live", rec, 32, LIVE_FLUSH_TIMEOUT)?)
+                Some(Writer::start("live", rec, 32, LIVE_FLUSH_TIMEOUT, *model)?)
             }
             Viewer::Connect(url) => {
                 let rec = builder(id, controllers)
@@ -295,7 +306,7 @@ impl Sinks {
                             "cannot connect to {url:?}; give a URL such as rerun+http://127.0.0.1:9876/proxy"
                         ))(&e)
                     })?;
-                Some(Writer::start("live", rec, 32, LIVE_FLUSH_TIMEOUT)?)
+                Some(Writer::start("live", rec, 32, LIVE_FLUSH_TIMEOUT, *model)?)
             }
         };
         Ok(Self {
@@ -327,7 +338,7 @@ mod tests {
         }
         Batch {
             scalars: vec![(Arc::from("/x"), c)],
-            texts: Vec::new(),
+            ..Batch::default()
         }
     }
 
