@@ -3,9 +3,9 @@
 //!
 //! Two dashboards, sent together with every recording as the tabs of one blueprint
 //! ([`blueprint`]):
-//! - **live** ([`live`]): truth against measurement for pitch, pitch rate and position, the
-//!   torque of every controller next to the applied one, the running cost, the active
-//!   controller and the events of the run;
+//! - **live** ([`live`]): the robot in 3D ([`robot_view`]), truth against measurement for
+//!   pitch, pitch rate and position, the torque of every controller next to the applied one,
+//!   the running cost, the active controller and the events of the run;
 //! - **comparison** ([`comparison`]): pitch, torque and cost stacked on one time axis, one
 //!   colour per controller (the same colour in every view), for putting controllers side by
 //!   side.
@@ -17,8 +17,8 @@ pub mod paths;
 
 use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
-    Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Tabs, TextDocumentView,
-    TextLogView, TimePanel, TimeSeriesView, Vertical,
+    Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial3DView, Tabs,
+    TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
 use rerun::{Color, SeriesLines};
 
@@ -82,6 +82,15 @@ fn per_controller(
     view
 }
 
+/// A 3D view of what lies under `origin`: the robot of [`paths::robot3d`] (at
+/// [`paths::ROBOT3D`] in a live run), or several robots side by side under a common parent.
+pub fn robot_view(title: &str, origin: &str) -> Spatial3DView {
+    Spatial3DView::new(title).with_origin(origin)
+}
+
+/// Title of the live dashboard's 3D view.
+pub const ROBOT_VIEW_TITLE: &str = "Robot (3D)";
+
 fn events() -> TextLogView {
     TextLogView::new("Events").with_contents([paths::EVENTS, paths::LOGGER])
 }
@@ -89,6 +98,7 @@ fn events() -> TextLogView {
 /// The live dashboard for a run with `controllers` (in configuration order).
 pub fn live(controllers: &[&str]) -> Vertical {
     let top = Horizontal::new([
+        robot_view(ROBOT_VIEW_TITLE, paths::ROBOT3D).into(),
         truth_vs_measured(
             "Pitch [rad]: true vs measured",
             paths::PITCH_TRUE,
@@ -159,7 +169,8 @@ pub fn comparison(controllers: &[&str]) -> Vertical {
 }
 
 /// Names of the views of [`blueprint`], in layout order (what a viewer shows as titles).
-pub const VIEW_TITLES: [&str; 10] = [
+pub const VIEW_TITLES: [&str; 11] = [
+    ROBOT_VIEW_TITLE,
     "Pitch [rad]: true vs measured",
     "Pitch rate [rad/s]",
     "Torque [N·m] per controller",
@@ -189,8 +200,9 @@ pub fn blueprint(controllers: &[&str]) -> Blueprint {
 mod tests {
     use super::*;
 
-    /// Sends `blueprint` into memory and returns the display names of its views.
-    fn view_names(blueprint: &Blueprint) -> Vec<String> {
+    /// Sends `blueprint` into memory and returns its views as (display name, space origin).
+    fn views(blueprint: &Blueprint) -> Vec<(String, String)> {
+        use rerun::external::re_sdk_types::blueprint::archetypes::ViewBlueprint;
         let (rec, storage) = rerun::RecordingStreamBuilder::new("balance-test")
             .memory()
             .unwrap();
@@ -198,7 +210,13 @@ mod tests {
             .send(&rec, rerun::blueprint::BlueprintActivation::default())
             .unwrap();
         rec.flush_blocking().unwrap();
-        let mut names = Vec::new();
+        let strings = |chunk: &rerun::log::Chunk, component| -> Vec<String> {
+            chunk
+                .iter_slices::<String>(component)
+                .flat_map(|s| s.iter().map(|n| n.to_string()).collect::<Vec<_>>())
+                .collect()
+        };
+        let mut views = Vec::new();
         for msg in storage.take() {
             let rerun::log::LogMsg::ArrowMsg(_, arrow) = msg else {
                 continue;
@@ -207,22 +225,30 @@ mod tests {
             if !chunk.entity_path().to_string().starts_with("/view/") {
                 continue;
             }
-            let descr = rerun::external::re_sdk_types::blueprint::archetypes::ViewBlueprint::descriptor_display_name();
-            for name in chunk.iter_slices::<String>(descr.component) {
-                names.extend(name.iter().map(|n| n.to_string()));
-            }
+            let names = strings(&chunk, ViewBlueprint::descriptor_display_name().component);
+            let origins = strings(&chunk, ViewBlueprint::descriptor_space_origin().component);
+            assert_eq!(names.len(), origins.len(), "a view without its origin");
+            views.extend(names.into_iter().zip(origins));
         }
-        names
+        views
     }
 
     #[test]
     fn blueprint_has_every_view_of_both_dashboards() {
         for controllers in [&["lqr", "pid", "fuzzy"][..], &[][..]] {
-            let mut names = view_names(&blueprint(controllers));
+            let views = views(&blueprint(controllers));
+            let mut names: Vec<String> = views.iter().map(|(n, _)| n.clone()).collect();
             names.sort();
             let mut expect: Vec<String> = VIEW_TITLES.iter().map(|s| s.to_string()).collect();
             expect.sort();
             assert_eq!(names, expect, "controllers {controllers:?}");
+            // The 3D view looks at the robot, and only there: its origin is /robot3d.
+            let robot: Vec<&String> = views
+                .iter()
+                .filter(|(n, _)| n == ROBOT_VIEW_TITLE)
+                .map(|(_, o)| o)
+                .collect();
+            assert_eq!(robot, [paths::ROBOT3D], "controllers {controllers:?}");
         }
     }
 

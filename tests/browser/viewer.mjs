@@ -1,25 +1,30 @@
 // Opens balance's embedded Rerun web viewer in headless Chromium and checks that it shows
 // the run: the viewer starts, follows our recording (its id is the graph's domain), the
 // dashboard's blueprint is active (it selects the `sim_time` timeline), data arrives, and
-// the dashboard's views are drawn (each controller's colour is on screen). Saves a
-// screenshot either way. Called by tests/e2e/browser.rs; prints one JSON line.
+// the dashboard's views are drawn (each controller's colour is on screen, and the 3D view's
+// robot: the colour of its track). Saves a screenshot either way. Called by
+// tests/e2e/browser.rs; prints one JSON line.
 //
-// usage: node viewer.mjs URL SCREENSHOT.png RECORDING_ID "r,g,b;r,g,b;..." [TIMEOUT_S]
+// usage: node viewer.mjs URL SCREENSHOT.png RECORDING_ID "r,g,b;r,g,b;..." "r,g,b" [TIMEOUT_S]
 
 import { mkdtempSync, rmSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 import { chromium } from "playwright-core";
 
-const [url, screenshot, recordingId, colorList, timeoutArg] = process.argv.slice(2);
-if (!url || !screenshot || !recordingId || !colorList) {
-  console.error("usage: node viewer.mjs URL SCREENSHOT.png RECORDING_ID 'r,g,b;...' [TIMEOUT_S]");
+const [url, screenshot, recordingId, colorList, robotColor, timeoutArg] = process.argv.slice(2);
+if (!url || !screenshot || !recordingId || !colorList || !robotColor) {
+  console.error("usage: node viewer.mjs URL SCREENSHOT.png RECORDING_ID 'r,g,b;...' 'r,g,b' [TIMEOUT_S]");
   process.exit(2);
 }
 const timeoutMs = 1000 * Number(timeoutArg ?? 120);
-const colors = colorList.split(";").map((c) => c.split(",").map(Number));
-// Pixels of a controller's colour that count as "drawn": a legend marker alone has more.
-const MIN_PIXELS = 20;
+const parse = (c) => c.split(",").map(Number);
+// The controllers' colours, then the robot's track (the last one).
+const colors = [...colorList.split(";").map(parse), parse(robotColor)];
+// Pixels of a colour that count as "drawn": a legend marker alone has more than 20; the
+// track is a line about a metre long, hundreds of pixels even in a small 3D view.
+const minPixels = colors.map((_, k) => (k === colors.length - 1 ? 100 : 20));
+const drawn = (counts) => counts.every((n, k) => n >= minPixels[k]);
 const executablePath = process.env.BALANCE_CHROMIUM ?? "/usr/bin/chromium";
 
 const profile = mkdtempSync(join(tmpdir(), "balance-chromium-"));
@@ -120,13 +125,19 @@ try {
   let counts;
   for (;;) {
     counts = await countColors();
-    if (counts.every((n) => n >= MIN_PIXELS)) break;
+    if (drawn(counts)) break;
     if (Date.now() > deadline) break;
     await page.waitForTimeout(1000);
   }
   await page.screenshot({ path: screenshot });
-  result = { ok: counts.every((n) => n >= MIN_PIXELS), ...state, color_pixels: counts, screenshot };
-  if (!result.ok) result.error = "not every controller's colour is on screen";
+  result = {
+    ok: drawn(counts),
+    ...state,
+    color_pixels: counts.slice(0, -1),
+    robot_pixels: counts[counts.length - 1],
+    screenshot,
+  };
+  if (!result.ok) result.error = "not every controller's colour, or not the robot, is on screen";
 } catch (e) {
   result = { ok: false, error: String(e), console_errors: consoleErrors.slice(0, 20) };
   try {

@@ -1,8 +1,9 @@
 //! The embedded web viewer in a real browser (issue 5): a running graph's viewer URL (printed
 //! by the launcher) opens in headless Chromium, the viewer follows our recording on the
 //! dashboard's `sim_time` timeline with data arriving, and the dashboard's views are drawn
-//! (each controller's colour is on screen). Driven by tests/browser/viewer.mjs
-//! (playwright-core); the screenshot is kept at `target/tmp/browser/viewer.png`.
+//! (each controller's colour is on screen, and so is the 3D view's robot, found by the colour
+//! of its track). Driven by tests/browser/viewer.mjs (playwright-core); the screenshot is
+//! kept at `target/tmp/browser/viewer.png`.
 //!
 //! Chromium (Debian's `chromium`), Node.js and `npm ci` in tests/browser are prerequisites
 //! that `.ci/run` installs. Under CI (`CI` set, as `.ci/run` runs) a missing prerequisite
@@ -102,6 +103,8 @@ fn embedded_web_viewer_shows_the_dashboard() {
             format!("{r},{g},{b}")
         })
         .collect();
+    let [r, g, b] = balance_logger::robot::TRACK_COLOR;
+    let robot = format!("{r},{g},{b}");
     let node = Command::new("node")
         .arg(&script)
         .args([
@@ -109,6 +112,7 @@ fn embedded_web_viewer_shows_the_dashboard() {
             screenshot.to_str().unwrap(),
             d.as_str(),
             &colours.join(";"),
+            &robot,
             "180",
         ])
         .env("BALANCE_CHROMIUM", &chromium)
@@ -133,6 +137,10 @@ fn embedded_web_viewer_shows_the_dashboard() {
     let result: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
     assert_eq!(result["rid"], d.as_str(), "{result}");
     assert_eq!(result["timeline"], "sim_time", "{result}");
+    assert!(
+        result["robot_pixels"].as_u64().unwrap_or(0) >= 100,
+        "the 3D view's robot is not on screen: {result}"
+    );
     assert!(
         screenshot.exists(),
         "no screenshot at {}",
