@@ -3,10 +3,13 @@
 
 use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
-    Blueprint, BlueprintPanel, SelectionPanel, TimePanel, TimeSeriesView, Vertical,
+    Blueprint, BlueprintPanel, ContainerLike, SelectionPanel, TimePanel, TimeSeriesView, Vertical,
 };
 
-use crate::{controller_color, line, paths};
+use crate::{controller_color, line, paths, robot_view};
+
+/// Title of the 3D view of every run's robot.
+pub const ROBOTS_VIEW: &str = "Robots, one per run (colours as in the plots)";
 
 /// Titles of the views of [`runs`], top to bottom; `(quantity, title)`.
 pub const VIEWS: [(&str, &str); 4] = [
@@ -16,7 +19,7 @@ pub const VIEWS: [(&str, &str); 4] = [
     ("cost", "Running cost J per run"),
 ];
 
-/// One view per quantity; `runs` are `(name, label)` in the comparison's order (the name as
+/// The robots in 3D on top, then one view per quantity; `runs` are `(name, label)` in the comparison's order (the name as
 /// in the entity paths, the label as the legend shows it).
 pub fn runs(runs: &[(&str, &str)]) -> Blueprint {
     let views = VIEWS.iter().map(|(quantity, title)| {
@@ -28,10 +31,17 @@ pub fn runs(runs: &[(&str, &str)]) -> Blueprint {
         for (i, (path, (_, label))) in paths.iter().zip(runs).enumerate() {
             view = view.with_override(path.as_str(), &line(controller_color(i), label));
         }
-        view.into()
+        ContainerLike::from(view)
     });
-    Blueprint::new(Vertical::new(views.collect::<Vec<_>>()).with_name("Comparison of runs"))
-        .with_time_panel(TimePanel::new().with_timeline(paths::SIM_TIME))
-        .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
-        .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
+    let mut all: Vec<ContainerLike> = vec![robot_view(ROBOTS_VIEW, paths::COMPARE_ROBOTS).into()];
+    all.extend(views);
+    let shares = [2.0, 1.0, 1.0, 1.0, 1.0];
+    Blueprint::new(
+        Vertical::new(all)
+            .with_row_shares(shares)
+            .with_name("Comparison of runs"),
+    )
+    .with_time_panel(TimePanel::new().with_timeline(paths::SIM_TIME))
+    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
 }

@@ -166,6 +166,15 @@ pub fn compare_run(name: &str, quantity: &str) -> String {
     format!("{COMPARE}/{name}/{quantity}")
 }
 
+/// Parent of a comparison recording's robots in 3D: one [`robot3d`] root per run,
+/// [`compare_robot`], side by side across the track.
+pub const COMPARE_ROBOTS: &str = "/robots";
+
+/// `/robots/<name>`: the root of run `name`'s robot in a comparison recording.
+pub fn compare_robot(name: &str) -> String {
+    format!("{COMPARE_ROBOTS}/{name}")
+}
+
 /// Every path a run with `controllers` writes, in a stable order (for docs and tests).
 pub fn all(controllers: &[&str]) -> Vec<String> {
     let mut paths: Vec<String> = [

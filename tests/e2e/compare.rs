@@ -2,11 +2,13 @@
 //! file, each parses, and the metrics agree with the recorded trajectories (recomputed here
 //! from the CSV, independently of the tool's code); the same inputs give the same bytes;
 //! autotune beats the paper's best PID on `push` and its result stands in a fresh compare.
+//! The recording holds every run's curves and its robot, posed by the run's pitch.
 
 use std::path::Path;
 use std::time::Duration;
 
 use crate::common::*;
+use crate::robot::{one_per_row, rotations};
 use crate::rrd::Recording;
 
 const LIMIT: Duration = Duration::from_secs(120);
@@ -135,6 +137,17 @@ fn a_small_comparison_writes_every_output_and_agrees_with_its_trajectories() {
         assert_eq!(pitch.len(), rows.len(), "{label}: ticks in compare.rrd");
         for (k, r) in rows.iter().enumerate() {
             assert_eq!(pitch[&(k as i64)].1, r[4], "{label}: pitch at tick {k}");
+        }
+        // And its robot: the chassis pitched by the run's pitch at every tick (1 kHz: no
+        // decimation), as f32 exactly.
+        let chassis = one_per_row(rec.batches_of(
+            &format!("/robots/{slug}/axle/chassis"),
+            "Transform3D:rotation_axis_angle",
+            rotations,
+        ));
+        assert_eq!(chassis.len(), rows.len(), "{label}: robot poses");
+        for ((tick, (_, angle)), r) in chassis.iter().zip(&rows) {
+            assert_eq!(*angle, r[4] as f32, "{label}: robot pitch at tick {tick}");
         }
         let cost = rec.scalars(&format!("/compare/{slug}/cost"));
         let last = cost[&(rows.len() as i64 - 1)].1;

@@ -58,7 +58,7 @@ fn trajectory(path: &Path) -> Vec<Row> {
 }
 
 /// A batch of `Vec3D`s (translations, arrow vectors and origins).
-fn vec3s(a: &dyn Array) -> Vec<[f32; 3]> {
+pub fn vec3s(a: &dyn Array) -> Vec<[f32; 3]> {
     let list = a.as_fixed_size_list();
     (0..list.len())
         .map(|i| {
@@ -70,7 +70,7 @@ fn vec3s(a: &dyn Array) -> Vec<[f32; 3]> {
 }
 
 /// A batch of `RotationAxisAngle`s as (axis, angle [rad]).
-fn rotations(a: &dyn Array) -> Vec<([f32; 3], f32)> {
+pub fn rotations(a: &dyn Array) -> Vec<([f32; 3], f32)> {
     let s = a.as_struct();
     let axes = vec3s(s.column_by_name("axis").expect("an axis field").as_ref());
     let angles = s.column_by_name("angle").expect("an angle field");
@@ -82,7 +82,7 @@ fn rotations(a: &dyn Array) -> Vec<([f32; 3], f32)> {
 }
 
 /// The single value of each row, by tick; panics on a row with more or fewer than one.
-fn one_per_row<T: Clone + std::fmt::Debug>(rows: Vec<(i64, Vec<T>)>) -> Vec<(i64, T)> {
+pub fn one_per_row<T: Clone + std::fmt::Debug>(rows: Vec<(i64, Vec<T>)>) -> Vec<(i64, T)> {
     rows.into_iter()
         .map(|(tick, v)| {
             assert_eq!(v.len(), 1, "tick {tick}: {v:?}");
