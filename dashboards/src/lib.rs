@@ -243,6 +243,22 @@ mod tests {
     }
 
     #[test]
+    fn the_runs_dashboard_has_the_robots_and_every_quantity() {
+        let views = views(&compare::runs(&[("pid", "pid"), ("lqr-full", "lqr:full")]));
+        let mut names: Vec<&str> = views.iter().map(|(n, _)| n.as_str()).collect();
+        names.sort();
+        let mut expect: Vec<&str> = compare::VIEWS.iter().map(|(_, t)| *t).collect();
+        expect.push(compare::ROBOTS_VIEW);
+        expect.sort();
+        assert_eq!(names, expect);
+        let robots = views
+            .iter()
+            .find(|(n, _)| n == compare::ROBOTS_VIEW)
+            .unwrap();
+        assert_eq!(robots.1, paths::COMPARE_ROBOTS);
+    }
+
+    #[test]
     fn blueprint_has_every_view_of_both_dashboards() {
         for controllers in [&["lqr", "pid", "fuzzy"][..], &[][..]] {
             let views = views(&blueprint(controllers));
