@@ -3,7 +3,9 @@
 //! (`balance/control/<name>`), and the replies.
 //!
 //! A reply is JSON text in a fixed buffer, so scripts read it as they read `balance status
-//! --json`, and a new field never changes the wire layout.
+//! --json`, and a new field never changes the wire layout. A refusal also carries a
+//! [`Refusal`] code, so that a client decides what to do (retry, give up) without parsing
+//! the message, which is written for people and may change.
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -130,42 +132,112 @@ impl ControlRequest {
     }
 }
 
-/// C layout (8200 bytes): `uint32_t ok, len; uint8_t text[8192];` — `text[..len]` is JSON.
+/// Why a request was refused: a number a client can branch on (the reply's text says the
+/// same for people). Numbers are part of the wire contract; new reasons get new numbers.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refusal {
+    /// A field of the request is invalid (out of range, not finite, malformed text, an unknown
+    /// kind or transition): the same request is refused again.
+    Invalid = 1,
+    /// The request names a controller that is not running.
+    NotRunning = 2,
+    /// What the request needs is not there yet (the controller to swap to has not answered
+    /// one of the last ticks): the same request may succeed a few ticks later.
+    Retry = 3,
+    /// The request is already satisfied (that controller is already active); nothing changed.
+    AlreadyDone = 4,
+    /// This server does not serve that kind of request (tune sent to the plant, swap sent to
+    /// a controller).
+    WrongServer = 5,
+    /// The reply did not fit in [`REPLY_TEXT_MAX`] bytes.
+    TooLong = 6,
+}
+
+impl Refusal {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        use Refusal::*;
+        [
+            Invalid,
+            NotRunning,
+            Retry,
+            AlreadyDone,
+            WrongServer,
+            TooLong,
+        ]
+        .into_iter()
+        .find(|r| *r as u32 == v)
+    }
+
+    /// The reason's name in a reply's JSON (`"reason"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Refusal::Invalid => "invalid",
+            Refusal::NotRunning => "not-running",
+            Refusal::Retry => "retry",
+            Refusal::AlreadyDone => "already-done",
+            Refusal::WrongServer => "wrong-server",
+            Refusal::TooLong => "too-long",
+        }
+    }
+}
+
+/// C layout (8204 bytes): `uint32_t ok, reason, len; uint8_t text[8192];` — `text[..len]`
+/// is JSON.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, ZeroCopySend)]
 #[type_name("balance::ControlReply")]
 pub struct ControlReply {
     /// 1 if the request was carried out, 0 if it was refused (then `text` is
-    /// `{"error": "…"}` and nothing changed).
+    /// `{"error": "…", "reason": "…"}` and nothing changed).
     pub ok: u32,
+    /// 0 when carried out; else a [`Refusal`] as its number.
+    pub reason: u32,
     pub len: u32,
     pub text: [u8; REPLY_TEXT_MAX],
 }
 
 impl ControlReply {
-    /// A reply carrying `json`; JSON too long for the buffer becomes an error reply.
-    pub fn new(ok: bool, json: &str) -> Self {
-        let mut reply = Self {
-            ok: ok as u32,
-            len: 0,
-            text: [0; REPLY_TEXT_MAX],
-        };
-        let json = if json.len() <= REPLY_TEXT_MAX {
-            json.to_owned()
-        } else {
-            reply.ok = 0;
-            format!(
-                "{{\"error\":\"reply of {} bytes does not fit in {REPLY_TEXT_MAX}\"}}",
-                json.len()
-            )
-        };
-        reply.text[..json.len()].copy_from_slice(json.as_bytes());
-        reply.len = json.len() as u32;
+    /// A reply carrying `json` for a request carried out; JSON too long for the buffer
+    /// becomes a refusal ([`Refusal::TooLong`]).
+    pub fn ok(json: &str) -> Self {
+        if json.len() > REPLY_TEXT_MAX {
+            return Self::refused(
+                Refusal::TooLong,
+                &format!(
+                    "reply of {} bytes does not fit in {REPLY_TEXT_MAX}",
+                    json.len()
+                ),
+            );
+        }
+        Self::with_text(0, json)
+    }
+
+    /// A refusal: `{"error": message, "reason": name}`.
+    pub fn refused(reason: Refusal, message: &str) -> Self {
+        let json = serde_json::json!({ "error": message, "reason": reason.name() }).to_string();
+        // A message is a sentence; halve one that would not fit rather than lose the reason.
+        if json.len() > REPLY_TEXT_MAX {
+            let mut end = message.len() / 2;
+            while !message.is_char_boundary(end) {
+                end -= 1;
+            }
+            return Self::refused(reason, &message[..end]);
+        }
+        let mut reply = Self::with_text(reason as u32, &json);
+        reply.ok = 0;
         reply
     }
 
-    pub fn error(message: &str) -> Self {
-        Self::new(false, &serde_json::json!({ "error": message }).to_string())
+    fn with_text(reason: u32, json: &str) -> Self {
+        let mut reply = Self {
+            ok: (reason == 0) as u32,
+            reason,
+            len: json.len() as u32,
+            text: [0; REPLY_TEXT_MAX],
+        };
+        reply.text[..json.len()].copy_from_slice(json.as_bytes());
+        reply
     }
 
     pub fn text(&self) -> &str {
@@ -175,6 +247,12 @@ impl ControlReply {
 
     pub fn is_ok(&self) -> bool {
         self.ok == 1
+    }
+
+    /// Why it was refused; `None` for a reply carried out, or a reason this build does not
+    /// know (a newer server).
+    pub fn refusal(&self) -> Option<Refusal> {
+        Refusal::from_u32(self.reason)
     }
 }
 
@@ -188,6 +266,7 @@ impl Default for ControlReply {
     fn default() -> Self {
         Self {
             ok: 0,
+            reason: 0,
             len: 0,
             text: [0; REPLY_TEXT_MAX],
         }
@@ -214,14 +293,31 @@ mod tests {
     }
 
     #[test]
-    fn error_replies_are_json() {
-        let e = ControlReply::error("unknown controller \"lqrr\"; running: pid");
+    fn refusals_are_json_with_a_reason_code() {
+        let e = ControlReply::refused(
+            Refusal::NotRunning,
+            "controller \"lqrr\" is not running; running: pid",
+        );
         assert!(!e.is_ok());
+        assert_eq!(e.refusal(), Some(Refusal::NotRunning));
         assert_eq!(
             e.text(),
-            r#"{"error":"unknown controller \"lqrr\"; running: pid"}"#
+            r#"{"error":"controller \"lqrr\" is not running; running: pid","reason":"not-running"}"#
         );
-        let big = ControlReply::new(true, &"x".repeat(REPLY_TEXT_MAX + 1));
+        let ok = ControlReply::ok("{}");
+        assert!(ok.is_ok());
+        assert_eq!((ok.reason, ok.refusal()), (0, None));
+        let big = ControlReply::ok(&"x".repeat(REPLY_TEXT_MAX + 1));
         assert!(!big.is_ok());
+        assert_eq!(big.refusal(), Some(Refusal::TooLong));
+        let long = ControlReply::refused(Refusal::Invalid, &"é".repeat(REPLY_TEXT_MAX));
+        assert_eq!(long.refusal(), Some(Refusal::Invalid));
+        assert!(serde_json::from_str::<serde_json::Value>(long.text()).is_ok());
+        for code in 0..10 {
+            if let Some(r) = Refusal::from_u32(code) {
+                assert_eq!(r as u32, code);
+            }
+        }
+        assert_eq!(std::mem::size_of::<ControlReply>(), 8204);
     }
 }

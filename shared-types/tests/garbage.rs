@@ -15,7 +15,8 @@ fn from_bytes<T: Copy>(bytes: &[u8]) -> T {
     unsafe { std::ptr::read_unaligned(bytes.as_ptr() as *const T) }
 }
 
-const MAX_SIZE: usize = 8200;
+/// The largest message, the control reply.
+const MAX_SIZE: usize = std::mem::size_of::<ControlReply>();
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
@@ -38,7 +39,7 @@ proptest! {
         let r: ControlRequest = from_bytes(&bytes);
         let _ = (RequestKind::from_u32(r.kind), r.text());
         let reply: ControlReply = from_bytes(&bytes);
-        let _ = (reply.text(), reply.is_ok());
+        let _ = (reply.text(), reply.is_ok(), reply.refusal());
     }
 
     #[test]

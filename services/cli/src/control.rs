@@ -6,9 +6,9 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::{bail, Context, Result};
-use balance_ipc::{Client, Graph};
-use balance_types::control::{ControlReply, ControlRequest, RequestKind, Transition};
+use anyhow::{Context, Result};
+use balance_ipc::{CallError, Client, Graph};
+use balance_types::control::{ControlReply, ControlRequest, Refusal, RequestKind, Transition};
 use balance_types::{services, ControllerName, Domain};
 use clap::Args;
 use serde_json::Value;
@@ -66,15 +66,40 @@ pub struct StatusArgs {
     pub json: bool,
 }
 
-/// One request to `service`; a refusal becomes an error carrying the server's message.
+/// A refusal by the plant or a controller: its reason code (`None` if this build does not
+/// know it) and its message, which is what the user sees.
+#[derive(Debug)]
+struct Refused {
+    reason: Option<Refusal>,
+    message: String,
+}
+
+impl std::fmt::Display for Refused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for Refused {}
+
+/// One request to `service`; a refusal becomes a [`Refused`] error carrying the server's
+/// message and reason.
 fn call(graph: &Graph, service: &str, request: ControlRequest) -> Result<Value> {
     let client: Client<ControlRequest, ControlReply> = graph.client(service)?;
     let reply = client.call(request, graph.domain(), TIMEOUT)?;
     let value: Value = serde_json::from_str(reply.text()).context("the reply is not JSON")?;
     if !reply.is_ok() {
-        bail!("{}", value["error"].as_str().unwrap_or(reply.text()));
+        return Err(Refused {
+            reason: reply.refusal(),
+            message: value["error"].as_str().unwrap_or(reply.text()).to_owned(),
+        }
+        .into());
     }
     Ok(value)
+}
+
+fn refusal(e: &anyhow::Error) -> Option<Refusal> {
+    e.downcast_ref::<Refused>().and_then(|r| r.reason)
 }
 
 fn join(domain: &Domain) -> Result<Graph> {
@@ -87,13 +112,13 @@ pub fn swap(args: SwapArgs) -> Result<ExitCode> {
     request.controller = args.controller;
     request.transition = args.transition as u32;
     request.at_tick = args.at_tick.unwrap_or(0);
-    // A shadow controller a few ticks behind (a loaded machine) is refused with "try again";
-    // so try again, for up to a second, before reporting the refusal.
+    // A shadow controller a few ticks behind (a loaded machine) is refused for now
+    // (`Refusal::Retry`); so try again, for up to a second, before reporting the refusal.
     let start = std::time::Instant::now();
     let reply = loop {
         match call(&graph, services::CONTROL, request) {
             Err(e)
-                if e.to_string().ends_with("try again")
+                if refusal(&e) == Some(Refusal::Retry)
                     && start.elapsed() < Duration::from_secs(1) =>
             {
                 std::thread::sleep(Duration::from_millis(5));
@@ -128,7 +153,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         .map_err(anyhow::Error::msg)?;
     let service = services::controller_control(&args.controller);
     let reply = call(&graph, &service, request).map_err(|e| {
-        if e.to_string().starts_with("nobody serves") {
+        if matches!(e.downcast_ref::<CallError>(), Some(CallError::NoServer { .. })) {
             anyhow::anyhow!("controller {:?} is not running in domain {}; `balance status --domain {}` lists the running ones", args.controller.as_str(), args.domain, args.domain)
         } else {
             e

@@ -9,7 +9,7 @@
 
 use balance_ipc::{time, Graph, IpcError, Publisher, Server, Waiter, Wake};
 use balance_types::config::{ParamValue, WaitConfig};
-use balance_types::control::{ControlReply, ControlRequest, RequestKind};
+use balance_types::control::{ControlReply, ControlRequest, Refusal, RequestKind};
 use balance_types::msg::flags;
 use balance_types::{services, Command, ControllerName, Domain, Event, EventKind, Measurement};
 use serde_json::json;
@@ -123,12 +123,12 @@ fn handle(
             let params: serde_json::Map<String, serde_json::Value> =
                 controller.params().iter().map(|(k, v)| (k.to_string(), value_json(v))).collect();
             let reply = json!({ "name": name.as_str(), "algo": controller.algo(), "pid": std::process::id(), "params": params });
-            ControlReply::new(true, &reply.to_string())
+            ControlReply::ok(&reply.to_string())
         }
         Some(RequestKind::Tune) => {
             let Some(text) = request.text() else {
                 stats.refused_tunes += 1;
-                return ControlReply::error("the tune request's text is not NUL-terminated UTF-8");
+                return ControlReply::refused(Refusal::Invalid, "the tune request's text is not NUL-terminated UTF-8");
             };
             match tune(controller, text) {
                 Ok(changes) => {
@@ -139,16 +139,20 @@ fn handle(
                     let _ = events.send(e);
                     let changes: Vec<_> =
                         changes.iter().map(|(k, o, n)| json!({ "key": k, "old": value_json(o), "new": value_json(n) })).collect();
-                    ControlReply::new(true, &json!({ "controller": name.as_str(), "changes": changes }).to_string())
+                    ControlReply::ok(&json!({ "controller": name.as_str(), "changes": changes }).to_string())
                 }
                 Err(e) => {
                     stats.refused_tunes += 1;
-                    ControlReply::error(&format!("controller {name}: {e}"))
+                    ControlReply::refused(Refusal::Invalid, &format!("controller {name}: {e}"))
                 }
             }
         }
-        _ => ControlReply::error(&format!(
+        Some(_) => ControlReply::refused(Refusal::WrongServer, &format!(
             "request kind {} is not served by a controller; it serves tune and params (swap, push, reset and status go to the plant)",
+            request.kind
+        )),
+        None => ControlReply::refused(Refusal::Invalid, &format!(
+            "unknown request kind {}; a controller serves tune and params",
             request.kind
         )),
     }

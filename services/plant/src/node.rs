@@ -22,7 +22,7 @@ use std::path::PathBuf;
 
 use balance_ipc::{signal, time, Graph, IpcError, Publisher, Server, Subscriber, Waiter, Wake};
 use balance_types::config::{Mode, WaitStrategy};
-use balance_types::control::{ControlReply, ControlRequest, RequestKind, Transition};
+use balance_types::control::{ControlReply, ControlRequest, Refusal, RequestKind, Transition};
 use balance_types::model::ix;
 use balance_types::msg::{flags, Invalid};
 use balance_types::{
@@ -227,33 +227,37 @@ impl<'c> Plant<'c> {
     ) -> (ControlReply, Option<(EventKind, String, f64)>) {
         let Some(kind) = RequestKind::from_u32(request.kind) else {
             return (
-                ControlReply::error(&format!(
-                    "unknown request kind {}; this plant serves status, swap, push and reset",
-                    request.kind
-                )),
+                ControlReply::refused(
+                    Refusal::Invalid,
+                    &format!(
+                        "unknown request kind {}; this plant serves status, swap, push and reset",
+                        request.kind
+                    ),
+                ),
                 None,
             );
         };
         match kind {
-            RequestKind::Status => (
-                ControlReply::new(true, &self.status_json(k).to_string()),
-                None,
-            ),
+            RequestKind::Status => (ControlReply::ok(&self.status_json(k).to_string()), None),
             RequestKind::Swap => {
                 let to = request.controller;
                 let Some(transition) = Transition::from_u32(request.transition) else {
                     return (
-                        ControlReply::error(&format!(
-                            "unknown transition {}; use bumpless or hard",
-                            request.transition
-                        )),
+                        ControlReply::refused(
+                            Refusal::Invalid,
+                            &format!(
+                                "unknown transition {}; use bumpless or hard",
+                                request.transition
+                            ),
+                        ),
                         None,
                     );
                 };
                 if request.at_tick > k {
                     if !to.is_valid() {
                         return (
-                            ControlReply::error(
+                            ControlReply::refused(
+                                Refusal::Invalid,
                                 "the controller name of the request is not a valid name",
                             ),
                             None,
@@ -261,7 +265,7 @@ impl<'c> Plant<'c> {
                     }
                     self.scheduled_swap = Some((to, transition, request.at_tick));
                     let reply = json!({ "scheduled": { "to": to.as_str(), "tick": request.at_tick, "transition": transition.name() } });
-                    return (ControlReply::new(true, &reply.to_string()), None);
+                    return (ControlReply::ok(&reply.to_string()), None);
                 }
                 match self.try_swap(to, transition, k) {
                     Ok(from) => {
@@ -269,23 +273,23 @@ impl<'c> Plant<'c> {
                             format!("swap {from} -> {to} ({}) at tick {k}", transition.name());
                         let reply = json!({ "swapped": { "from": from.as_str(), "to": to.as_str(), "tick": k, "transition": transition.name() } });
                         (
-                            ControlReply::new(true, &reply.to_string()),
+                            ControlReply::ok(&reply.to_string()),
                             Some((EventKind::Swap, text, 0.0)),
                         )
                     }
-                    Err(why) => (ControlReply::error(&why), None),
+                    Err((reason, why)) => (ControlReply::refused(reason, &why), None),
                 }
             }
             RequestKind::Push => {
                 let impulse = request.value;
                 if !(impulse.is_finite() && impulse.abs() <= 10.0) {
-                    return (ControlReply::error(&format!("impulse {impulse} N·s is out of range; give a finite value within ±10 N·s (0.05 is a firm push)")), None);
+                    return (ControlReply::refused(Refusal::Invalid, &format!("impulse {impulse} N·s is out of range; give a finite value within ±10 N·s (0.05 is a firm push)")), None);
                 }
                 self.sim.push(impulse);
                 self.pending_flags |= flags::PUSHED;
                 let reply = json!({ "pushed": { "impulse_ns": impulse, "tick": k } });
                 (
-                    ControlReply::new(true, &reply.to_string()),
+                    ControlReply::ok(&reply.to_string()),
                     Some((
                         EventKind::Push,
                         format!("push {impulse} N·s at tick {k}"),
@@ -297,9 +301,12 @@ impl<'c> Plant<'c> {
                 let pitch = request.value;
                 if !(pitch.is_finite() && pitch.abs() < std::f64::consts::FRAC_PI_2) {
                     return (
-                        ControlReply::error(&format!(
+                        ControlReply::refused(
+                            Refusal::Invalid,
+                            &format!(
                             "pitch {pitch} rad is out of range; give a value within (-pi/2, pi/2)"
-                        )),
+                        ),
+                        ),
                         None,
                     );
                 }
@@ -309,7 +316,7 @@ impl<'c> Plant<'c> {
                 self.pending_flags |= flags::RESET;
                 let reply = json!({ "reset": { "pitch_rad": pitch, "tick": k } });
                 (
-                    ControlReply::new(true, &reply.to_string()),
+                    ControlReply::ok(&reply.to_string()),
                     Some((
                         EventKind::Reset,
                         format!("reset to pitch {pitch} rad at tick {k}"),
@@ -318,7 +325,8 @@ impl<'c> Plant<'c> {
                 )
             }
             RequestKind::Tune | RequestKind::Params => (
-                ControlReply::error(
+                ControlReply::refused(
+                    Refusal::WrongServer,
                     "tune and params go to a controller (balance/control/<name>), not to the plant",
                 ),
                 None,
@@ -333,24 +341,33 @@ impl<'c> Plant<'c> {
         to: ControllerName,
         transition: Transition,
         k: u64,
-    ) -> Result<ControllerName, String> {
+    ) -> Result<ControllerName, (Refusal, String)> {
         let running = self.running_names();
         if !to.is_valid() || !self.roster.alive(&to) {
-            return Err(format!(
-                "controller {:?} is not running; running: {running}",
-                to.as_str()
+            return Err((
+                Refusal::NotRunning,
+                format!(
+                    "controller {:?} is not running; running: {running}",
+                    to.as_str()
+                ),
             ));
         }
         if to == self.authority.active() {
-            return Err(format!("controller {to} is already active"));
+            return Err((
+                Refusal::AlreadyDone,
+                format!("controller {to} is already active"),
+            ));
         }
         // It must have answered one of the last two ticks: a shadow controller's command for
         // the tick just ended may still be on its way.
         let last = self.roster.get(&to).map(|e| e.last_seq).unwrap_or(0);
         if k > 1 && last + 2 < k {
-            return Err(format!(
-                "controller {to} has not produced a command for tick {} (its last is for tick {last}); try again",
-                k - 1
+            return Err((
+                Refusal::Retry,
+                format!(
+                    "controller {to} has not produced a command for tick {} (its last is for tick {last}); try again",
+                    k - 1
+                ),
             ));
         }
         let from = self.authority.active();
@@ -529,7 +546,7 @@ pub fn run(
                         e.previous = from;
                     });
                 }
-                Err(why) => {
+                Err((_, why)) => {
                     let text = format!("scheduled swap to {to} at tick {at} refused: {why}");
                     plant.emit(&ports, EventKind::Swap, k, &text, |e| e.controller = to);
                 }
