@@ -211,6 +211,14 @@ pub struct PlantConfig {
     /// Realtime: the command of a tick must arrive within this fraction of the tick.
     #[serde(default = "default_deadline_fraction")]
     pub deadline_fraction: f64,
+    /// Starvation (no measurement, so no controller can answer): how long the plant holds
+    /// the last applied torque [ms of simulated time] before it starts the safe ramp.
+    #[serde(default = "default_starvation_hold_ms")]
+    pub starvation_hold_ms: f64,
+    /// Starvation: after the hold, the torque ramps linearly to zero over this long [ms]
+    /// (0 = drop to zero at once), then stays zero until measurements resume.
+    #[serde(default = "default_starvation_ramp_ms")]
+    pub starvation_ramp_ms: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wait: Option<WaitConfig>,
     /// Pin the plant to this CPU (0-based); absent = let the OS schedule it.
@@ -245,6 +253,12 @@ fn default_startup_timeout_ms() -> u32 {
 fn default_deadline_fraction() -> f64 {
     0.8
 }
+fn default_starvation_hold_ms() -> f64 {
+    20.0
+}
+fn default_starvation_ramp_ms() -> f64 {
+    100.0
+}
 
 /// Sensor imperfections, per channel: white Gaussian noise (standard deviation), a constant
 /// bias, and a quantisation step (0 = none). Applied in that order: `q(truth + bias + noise)`.
@@ -265,7 +279,7 @@ pub struct SensorConfig {
     pub wait: Option<WaitConfig>,
     /// What `balance launch` does when the sensor-noise process fails. A restarted sensor
     /// starts its noise sequence afresh (the run is no longer bit-reproducible), and the loop
-    /// resumes with the next tick; meanwhile the plant counts deadline misses and holds.
+    /// resumes with the next tick; meanwhile the plant is starved (`plant.starvation_*`).
     pub restart: Restart,
     /// Pin sensor-noise to this CPU.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -503,6 +517,16 @@ impl Config {
                 "plant.deadline_fraction = {} must be in (0, 1]",
                 plant.deadline_fraction
             )));
+        }
+        for (field, v) in [
+            ("plant.starvation_hold_ms", plant.starvation_hold_ms),
+            ("plant.starvation_ramp_ms", plant.starvation_ramp_ms),
+        ] {
+            if !(v.is_finite() && (0.0..=10_000.0).contains(&v)) {
+                return Err(ConfigError::Invalid(format!(
+                    "{field} = {v} must be in [0, 10000] ms"
+                )));
+            }
         }
         let s = &self.sensor;
         for (field, v) in [
@@ -765,6 +789,16 @@ mod tests {
             ),
             ("r_force = 0.001", "r_force = nan", "cost.r_force = NaN"),
             ("r_force = 0.001", "r = 0.001", "unknown field `r`"),
+            (
+                "starvation_hold_ms = 20",
+                "starvation_hold_ms = -5",
+                "plant.starvation_hold_ms = -5",
+            ),
+            (
+                "starvation_ramp_ms = 100",
+                "starvation_ramp_ms = inf",
+                "plant.starvation_ramp_ms = inf",
+            ),
         ];
         for (from, to, expect) in cases {
             let base = DEFAULT_TOML;

@@ -1,5 +1,6 @@
 //! Events: what happened in a run besides the per-tick data — swaps, tunes, pushes, resets,
-//! watchdog trips, deadline misses, rejected commands, falls, controllers joining and leaving.
+//! watchdog trips, deadline misses, rejected commands, falls, controllers joining and leaving,
+//! the plant starved of measurements and fed again.
 //! Published on `balance/events` by the plant (and by controllers for their own tunes), so a
 //! logger shows them on the same timelines as the data.
 
@@ -35,6 +36,11 @@ pub enum EventKind {
     Joined = 9,
     /// A controller stopped answering.
     Left = 10,
+    /// The plant is starved: no measurement for `plant.starvation_hold_ms`, so no
+    /// controller can answer; it ramps the torque to zero. `value` is the torque held [N·m].
+    Starved = 11,
+    /// Measurements are back after a starvation: `value` is how long it lasted [ms].
+    Fed = 12,
 }
 
 impl EventKind {
@@ -51,6 +57,8 @@ impl EventKind {
             Fall,
             Joined,
             Left,
+            Starved,
+            Fed,
         ]
         .into_iter()
         .find(|k| *k as u32 == v)
@@ -68,6 +76,8 @@ impl EventKind {
             EventKind::Fall => "fall",
             EventKind::Joined => "joined",
             EventKind::Left => "left",
+            EventKind::Starved => "starved",
+            EventKind::Fed => "fed",
         }
     }
 }

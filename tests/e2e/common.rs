@@ -122,3 +122,32 @@ pub fn status(domain: &str) -> Option<Value> {
         .success()
         .then(|| serde_json::from_slice(&out.stdout).unwrap())
 }
+
+/// The events of a running graph, read by this test process as a node of its own in the
+/// domain. Drop it before the graph ends: the launcher removes a domain's files only once
+/// no node of it lives.
+pub struct EventWatch {
+    events: balance_ipc::Subscriber<balance_types::Event>,
+    _graph: balance_ipc::Graph,
+}
+
+impl EventWatch {
+    pub fn join(domain: &str) -> Self {
+        let domain = balance_types::Domain::new(domain).unwrap();
+        let graph = balance_ipc::Graph::join(&domain, "test-events").unwrap();
+        let events = graph
+            .subscriber(balance_types::services::EVENTS, None)
+            .unwrap();
+        Self {
+            events,
+            _graph: graph,
+        }
+    }
+
+    /// Appends every event received since the last call.
+    pub fn poll(&self, into: &mut Vec<balance_types::Event>) {
+        while let Some(e) = self.events.try_recv().unwrap() {
+            into.push(e);
+        }
+    }
+}

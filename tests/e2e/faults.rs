@@ -1,20 +1,84 @@
 //! The kill matrix (issue 8), for the roles not covered elsewhere (controller: swap.rs,
-//! logger: logger.rs): killing sensor-noise starves the controllers; the plant keeps
-//! ticking, counts the misses, the launcher restarts the sensor and the loop resumes.
+//! logger: logger.rs). Killing sensor-noise starves the plant: it holds the last torque,
+//! then ramps it to zero, reports the starvation (events, status, summary) without blaming
+//! the controller, and the loop resumes once the launcher has restarted the sensor. A
+//! stopped sensor shows the whole safe command: hold, ramp, zero, and back.
 
 use std::time::{Duration, Instant};
 
+use balance_types::{Event, EventKind};
 use serde_json::Value;
 
 use crate::common::*;
 
 const LIMIT: Duration = Duration::from_secs(90);
 
+/// Waits until the graph of `domain` has run `ticks` ticks; returns its status.
+fn wait_ticks(domain: &str, ticks: u64) -> Value {
+    let start = Instant::now();
+    loop {
+        assert!(start.elapsed() < LIMIT, "the graph did not start");
+        std::thread::sleep(Duration::from_millis(50));
+        if let Some(s) = status(domain) {
+            if s["ticks"].as_u64().unwrap_or(0) >= ticks {
+                return s;
+            }
+        }
+    }
+}
+
+/// The pid of the domain's sensor-noise, from `balance doctor`.
+fn sensor_pid(domain: &str) -> i32 {
+    let out = run(&["doctor", "--domain", domain], LIMIT);
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    let line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("sensor-noise") && l.ends_with("alive"))
+        .unwrap_or_else(|| panic!("no live sensor-noise in:\n{text}"));
+    line.split_whitespace().nth(2).unwrap().parse().unwrap()
+}
+
+/// Collects events until one of `kind` arrives (at most `limit`); returns all of them.
+fn events_until(watch: &EventWatch, kind: EventKind, limit: Duration) -> Vec<Event> {
+    let start = Instant::now();
+    let mut events = Vec::new();
+    while !events.iter().any(|e: &Event| e.kind() == Some(kind)) {
+        assert!(
+            start.elapsed() < limit,
+            "no {} event within {limit:?}; got: {:?}",
+            kind.name(),
+            events
+                .iter()
+                .map(|e| e.text().to_owned())
+                .collect::<Vec<_>>()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+        watch.poll(&mut events);
+    }
+    events
+}
+
+fn find(events: &[Event], kind: EventKind) -> Event {
+    *events.iter().find(|e| e.kind() == Some(kind)).unwrap()
+}
+
 #[test]
-fn killed_sensor_noise_is_restarted_and_the_loop_resumes() {
+fn killed_sensor_noise_starves_the_plant_is_restarted_and_the_loop_resumes() {
+    let dir = scratch("kill-sensor");
+    // A short hold, so that the starvation surely begins before the restarted sensor's
+    // first measurement (a restart takes some 20 ms here: about the default hold).
+    let default = String::from_utf8(run(&["config", "default"], LIMIT).stdout).unwrap();
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        default.replacen("starvation_hold_ms = 20", "starvation_hold_ms = 5", 1),
+    )
+    .unwrap();
     let d = domain("kill-sensor");
-    let child = balance(&[
+    let mut child = balance(&[
         "launch",
+        "--config",
+        cfg.to_str().unwrap(),
         "--mode",
         "realtime",
         "--duration",
@@ -27,25 +91,21 @@ fn killed_sensor_noise_is_restarted_and_the_loop_resumes() {
     ])
     .spawn()
     .unwrap();
-    let start = Instant::now();
-    let sensor_pid = loop {
-        assert!(start.elapsed() < LIMIT, "the graph did not start");
-        std::thread::sleep(Duration::from_millis(50));
-        let Some(s) = status(&d) else { continue };
-        if s["ticks"].as_u64().unwrap_or(0) < 1000 {
-            continue;
-        }
-        let node = run(&["doctor", "--domain", &d], LIMIT);
-        let text = String::from_utf8_lossy(&node.stdout).to_string();
-        let line = text
-            .lines()
-            .find(|l| l.trim_start().starts_with("sensor-noise"))
-            .expect("sensor-noise in doctor");
-        let pid: i32 = line.split_whitespace().nth(2).unwrap().parse().unwrap();
-        break pid;
-    };
+    let lines = crate::logger::stderr_lines(&mut child);
+    wait_ticks(&d, 1000);
+    let watch = EventWatch::join(&d);
     // SAFETY: a process of our own test's graph.
-    unsafe { libc::kill(sensor_pid, libc::SIGKILL) };
+    unsafe { libc::kill(sensor_pid(&d), libc::SIGKILL) };
+    let events = events_until(&watch, EventKind::Fed, Duration::from_secs(10));
+    drop(watch);
+    let starved = find(&events, EventKind::Starved);
+    let fed = find(&events, EventKind::Fed);
+    assert!(starved.seq < fed.seq, "{} / {}", starved.text(), fed.text());
+    assert!(
+        fed.value >= 5.0,
+        "starved for {} ms, less than the hold",
+        fed.value
+    );
     // The loop resumes: the active controller answers current ticks again.
     let resumed = Instant::now();
     loop {
@@ -61,18 +121,14 @@ fn killed_sensor_noise_is_restarted_and_the_loop_resumes() {
             .as_array()
             .and_then(|cs| cs.iter().find(|c| c["name"] == active.as_str()))
             .and_then(|c| c["last_tick"].as_u64());
-        if s["deadline_misses"].as_u64().unwrap_or(0) > 0
-            && answered.is_some_and(|t| t + 5 >= ticks)
-        {
+        if answered.is_some_and(|t| t + 5 >= ticks) {
+            assert_eq!(s["starvation"]["starved_since_tick"], Value::Null, "{s}");
             break;
         }
     }
     let out = wait_with_watchdog(child, LIMIT);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stderr: Vec<String> = lines.try_iter().collect();
+    assert!(out.status.success(), "{}", stderr.join("\n"));
     let s = summary(&out);
     assert_eq!(s["ticks"], 5000, "the plant stopped ticking");
     let sensors: Vec<&Value> = s["processes"]
@@ -83,9 +139,142 @@ fn killed_sensor_noise_is_restarted_and_the_loop_resumes() {
         .collect();
     assert_eq!(sensors.len(), 2, "killed and restarted: {sensors:?}");
     assert_eq!(sensors[0]["exit"]["signal"], 9);
+    let st = &s["starvation"];
+    assert!(st["episodes"].as_u64().unwrap() >= 1, "{st}");
+    assert!(st["starved_ticks"].as_u64().unwrap() >= 1, "{st}");
+    // Every tick without a measurement is a deadline miss, but not the controller's: the
+    // watchdog leaves the active controller in charge.
+    let unmeasured = st["unmeasured_misses"].as_u64().unwrap();
+    assert!(unmeasured >= 5, "{st}");
+    assert!(s["deadline_misses"].as_u64().unwrap() >= unmeasured, "{s}");
+    assert_eq!(s["active_controller"], "lqr", "{s}");
+    assert_eq!(s["watchdog_events"], 0, "{s}");
     assert!(
-        s["deadline_misses"].as_u64().unwrap() > 0,
-        "starvation is counted"
+        stderr.iter().any(|l| l.starts_with("plant: starved:"))
+            && stderr.iter().any(|l| l.starts_with("plant: fed again")),
+        "the plant reports the starvation:\n{}",
+        stderr.join("\n")
     );
     assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// One row of `--trajectory`: (tick, applied torque over the previous tick).
+fn applied_torques(path: &std::path::Path) -> Vec<(u64, f64)> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[6].parse().unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn a_stopped_sensor_gets_hold_then_ramp_to_zero_torque_then_control_again() {
+    // The default config: hold 20 ms, ramp 100 ms, at 1 kHz.
+    const HOLD: u64 = 20;
+    const RAMP: u64 = 100;
+    let dir = scratch("stop-sensor");
+    let traj = dir.join("traj.csv");
+    let d = domain("stop-sensor");
+    let child = balance(&[
+        "launch",
+        "--mode",
+        "realtime",
+        "--duration",
+        "4",
+        "--domain",
+        &d,
+        "--quiet",
+        "--viewer",
+        "none",
+        "--trajectory",
+        traj.to_str().unwrap(),
+    ])
+    .spawn()
+    .unwrap();
+    wait_ticks(&d, 1000);
+    let watch = EventWatch::join(&d);
+    let pid = sensor_pid(&d);
+    // SAFETY: a process of our own test's graph; it is continued below.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    let mut events = events_until(&watch, EventKind::Starved, Duration::from_secs(5));
+    std::thread::sleep(Duration::from_millis(400));
+    let during = status(&d).expect("the plant answers while starved");
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    events.extend(events_until(&watch, EventKind::Fed, Duration::from_secs(5)));
+    drop(watch);
+    assert!(
+        during["starvation"]["starved_since_tick"].is_u64(),
+        "status shows the starvation: {}",
+        during["starvation"]
+    );
+    let out = wait_with_watchdog(child, LIMIT);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&out);
+    assert_eq!(s["ticks"], 4000, "{s}");
+    assert_eq!(s["fell"], false, "{s}");
+    assert_eq!(s["active_controller"], "lqr", "{s}");
+    assert_eq!(
+        s["watchdog_events"], 0,
+        "a starved loop is not the controller's fault: {s}"
+    );
+
+    // Tick `b` is the first under the safe command, `f` the first with measurements again.
+    let (b, f) = (
+        find(&events, EventKind::Starved).seq,
+        find(&events, EventKind::Fed).seq,
+    );
+    let held = find(&events, EventKind::Starved).value;
+    assert!(
+        f - b >= 300,
+        "starved from tick {b} to {f}, not for the 400 ms stop"
+    );
+    let rows = applied_torques(&traj);
+    // Row j + 1 holds the torque applied over tick j.
+    let torque = |j: u64| {
+        let (seq, t) = rows[j as usize + 1];
+        assert_eq!(seq, j + 1);
+        t
+    };
+    for j in b - HOLD..b {
+        assert_eq!(
+            torque(j),
+            held,
+            "tick {j}: the last torque is held for {HOLD} ms"
+        );
+    }
+    for j in b..f {
+        let step = (j - b + 1).min(RAMP);
+        let expect = held * (1.0 - step as f64 / RAMP as f64);
+        assert!(
+            (torque(j) - expect).abs() <= 1e-12,
+            "tick {j}: {} N·m, the ramp from {held} wants {expect}",
+            torque(j)
+        );
+    }
+    assert!(
+        (b + RAMP..f).all(|j| torque(j) == 0.0),
+        "zero torque after the ramp"
+    );
+    assert!(
+        (f..f + 20).any(|j| torque(j) != 0.0),
+        "the controller's commands are applied again from tick {f}"
+    );
+    let st = &s["starvation"];
+    assert!(st["starved_ticks"].as_u64().unwrap() >= f - b, "{st}");
+    assert!(
+        st["longest_unmeasured_ticks"].as_u64().unwrap() >= f - b + HOLD,
+        "{st}"
+    );
+    assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
+    let _ = std::fs::remove_dir_all(dir);
 }

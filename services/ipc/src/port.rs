@@ -175,6 +175,28 @@ impl Graph {
     }
 }
 
+impl Graph {
+    /// A subscriber on data service `name` that keeps only the newest sample (a buffer of
+    /// one, which the publisher overwrites: the service has safe overflow), for a process
+    /// that only needs to know how far a stream has got when it looks — the plant watching
+    /// the measurements — without draining a backlog first. It only polls.
+    pub fn watcher<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<Subscriber<T>, IpcError> {
+        let subscriber = self
+            .data_service::<T>(name)?
+            .subscriber_builder()
+            .buffer_size(1)
+            .create()
+            .map_err(|e| err(format!("cannot watch {name:?}"))(&e))?;
+        Ok(Subscriber {
+            subscriber,
+            listener: None,
+        })
+    }
+}
+
 /// Sends values of `T` and wakes whoever waits for them.
 pub struct Publisher<T: Debug + ZeroCopySend + Copy + 'static> {
     publisher: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,

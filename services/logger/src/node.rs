@@ -301,11 +301,12 @@ impl Logger {
         };
         self.events += 1;
         let level = match kind {
-            EventKind::Fall => "ERROR",
+            EventKind::Fall | EventKind::Starved => "ERROR",
             EventKind::Watchdog
             | EventKind::DeadlineMiss
             | EventKind::Rejected
-            | EventKind::Left => "WARN",
+            | EventKind::Left
+            | EventKind::Fed => "WARN",
             EventKind::Swap
             | EventKind::Tune
             | EventKind::Push

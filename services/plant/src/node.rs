@@ -9,8 +9,11 @@
 //!    `deadline_fraction` of the tick has passed. Every other command received on the way
 //!    updates the roster of live controllers;
 //! 3. validate it (a garbage command is counted, never integrated, and makes the watchdog
-//!    fail over), saturate it, blend it if a bumpless swap is under way — or hold the last
-//!    applied torque and count a deadline miss (`watchdog_ticks` in a row fail over);
+//!    fail over), saturate it, blend it if a bumpless swap is under way — or count a
+//!    deadline miss and look at the measurements: if tick `k`'s arrived, the controller is
+//!    late: hold the last applied torque (`watchdog_ticks` in a row fail over); if not, the
+//!    plant is starved of input and [`Starvation`] gives the safe command (hold, then ramp
+//!    to zero torque), which is not the controller's fault and not the watchdog's business;
 //! 4. integrate one tick; in realtime, sleep until the next tick's absolute start time.
 //!
 //! Tick 0 waits up to `startup_timeout_ms` in both modes, while the other processes start;
@@ -26,13 +29,14 @@ use balance_types::control::{ControlReply, ControlRequest, Refusal, RequestKind,
 use balance_types::model::ix;
 use balance_types::msg::{flags, Invalid};
 use balance_types::{
-    services, Command, Config, ControllerName, Domain, Event, EventKind, PlantState,
+    services, Command, Config, ControllerName, Domain, Event, EventKind, Measurement, PlantState,
 };
 use serde_json::json;
 
 use crate::authority::{Authority, SwapReason};
 use crate::roster::{Recorded, Roster};
 use crate::sim::Sim;
+use crate::starvation::{Change, Starvation};
 use crate::stats::{LatencyHistogram, PlantSummary};
 
 /// Lockstep: how often the plant re-sends the state it is waiting on.
@@ -87,6 +91,9 @@ struct Ports {
     commands: Subscriber<Command>,
     events: Publisher<Event>,
     control: Server<ControlRequest, ControlReply>,
+    /// The newest measurement only: looked at when a command is late, to tell a late
+    /// controller from a starved loop.
+    measurements: Subscriber<Measurement>,
 }
 
 /// Counters of a run.
@@ -109,6 +116,10 @@ struct Plant<'c> {
     reject_above_nm: f64,
     sim: Sim,
     authority: Authority,
+    starvation: Starvation,
+    /// The tick of the last measurement the watcher saw (the newest published, not the
+    /// largest ever seen, so one forged far-future sample cannot hide starvation for good).
+    measured_seq: u64,
     roster: Roster,
     counters: Counters,
     /// Torque applied over the previous tick [N·m].
@@ -193,6 +204,52 @@ impl<'c> Plant<'c> {
                 return Some(Ok(c.torque_nm));
             }
         }
+    }
+
+    /// Whether tick `k`'s measurement has been published (the watcher holds the newest).
+    fn measured(&mut self, ports: &Ports, k: u64) -> bool {
+        while let Ok(Some(m)) = ports.measurements.try_recv() {
+            self.measured_seq = m.seq;
+        }
+        self.measured_seq >= k
+    }
+
+    /// Reports the start and the end of a starvation, on stderr and as an event.
+    fn report_starvation(&self, ports: &Ports, k: u64, change: Change) {
+        let plant = &self.config.plant;
+        let (kind, text, value) = match change {
+            Change::None
+            | Change::Ended {
+                starved_ticks: 0, ..
+            } => return,
+            Change::Began { since, held_nm } => (
+                EventKind::Starved,
+                format!(
+                    "starved: no measurement since tick {since}; held {held_nm:+.4} N·m for {} ms, now ramping it to zero over {} ms",
+                    plant.starvation_hold_ms, plant.starvation_ramp_ms
+                ),
+                held_nm,
+            ),
+            Change::Ended {
+                unmeasured_ticks,
+                starved_ticks,
+            } => {
+                let ms = unmeasured_ticks as f64 * self.tick_nanos as f64 * 1e-6;
+                (
+                    EventKind::Fed,
+                    format!(
+                        "fed again at tick {k}: measurements resumed after {ms:.1} ms ({starved_ticks} ticks under the safe command)"
+                    ),
+                    ms,
+                )
+            }
+        };
+        eprintln!("plant: {text}");
+        let active = self.authority.active();
+        self.emit(ports, kind, k, &text, |e| {
+            e.value = value;
+            e.controller = active;
+        });
     }
 
     /// Switches to the fallback (or keeps a late but live controller, or zero torque) and
@@ -426,6 +483,7 @@ impl<'c> Plant<'c> {
             "deadline_misses": self.counters.misses,
             "rejected_commands": self.counters.rejected,
             "impostor_commands": self.counters.impostors,
+            "starvation": self.starvation.stats(),
             "roster_full_commands": self.counters.roster_full,
             "saturated_ticks": self.counters.saturated,
             "watchdog_events": self.authority.watchdog_events(),
@@ -458,6 +516,7 @@ pub fn run(
         commands: graph.subscriber::<Command>(services::COMMAND, Some(services::COMMAND_READY))?,
         events: graph.publisher::<Event>(services::EVENTS, services::EVENTS_READY)?,
         control: graph.server::<ControlRequest, ControlReply>(services::CONTROL)?,
+        measurements: graph.watcher::<Measurement>(services::MEASUREMENT)?,
     };
     let wait = config.plant_wait();
     let waiter = Waiter::new(wait);
@@ -486,6 +545,11 @@ pub fn run(
             config.plant.watchdog_ticks,
             ticks_of(config.plant.transition_ms),
         ),
+        starvation: Starvation::new(
+            ticks_of(config.plant.starvation_hold_ms),
+            ticks_of(config.plant.starvation_ramp_ms),
+        ),
+        measured_seq: 0,
         roster: Roster::new((config.plant.liveness_ms * 1e6) as u64),
         counters: Counters::default(),
         applied_nm: 0.0,
@@ -674,6 +738,11 @@ pub fn run(
             command
         };
         let received = time::now_nanos();
+        if matches!(command, Some(Ok(_))) && !active.is_none() {
+            // The active controller answered tick k, so its measurement came.
+            let change = plant.starvation.on_measured(k);
+            plant.report_starvation(&ports, k, change);
+        }
         let torque_nm = match command {
             Some(Ok(requested)) => {
                 if !active.is_none() {
@@ -710,38 +779,46 @@ pub fn run(
                     domain: domain.as_str().into(),
                 });
             }
+            None if signal::stop_requested() => plant.applied_nm,
             None => {
-                if !signal::stop_requested() {
-                    plant.counters.misses += 1;
-                    let now_sim = plant.sim_nanos(k);
-                    if plant
-                        .last_miss_event
-                        .is_none_or(|t| now_sim >= t + EVENT_INTERVAL_NANOS)
-                    {
-                        plant.last_miss_event = Some(now_sim);
-                        let text = format!(
-                            "{active} missed the deadline of tick {k} ({} misses so far)",
-                            plant.counters.misses
-                        );
-                        let misses = plant.counters.misses as f64;
-                        plant.emit(&ports, EventKind::DeadlineMiss, k, &text, |e| {
-                            e.controller = active;
-                            e.value = misses;
-                        });
-                    }
-                    // A miss costs a liveness probe (one system call); a dead controller is
-                    // replaced at once rather than after `watchdog_ticks` misses.
-                    let pid = plant.roster.get(&active).map(|e| e.pid).unwrap_or(0);
-                    let alive = pid == 0 || process_exists(pid);
-                    if !alive {
-                        plant.fail_over(&ports, k, &format!("process {pid} is gone"), false);
-                    } else if plant.authority.on_miss() {
-                        let why =
-                            format!("missed {} deadlines in a row", config.plant.watchdog_ticks);
-                        plant.fail_over(&ports, k, &why, true);
-                    }
+                plant.counters.misses += 1;
+                let now_sim = plant.sim_nanos(k);
+                if plant
+                    .last_miss_event
+                    .is_none_or(|t| now_sim >= t + EVENT_INTERVAL_NANOS)
+                {
+                    plant.last_miss_event = Some(now_sim);
+                    let text = format!(
+                        "{active} missed the deadline of tick {k} ({} misses so far)",
+                        plant.counters.misses
+                    );
+                    let misses = plant.counters.misses as f64;
+                    plant.emit(&ports, EventKind::DeadlineMiss, k, &text, |e| {
+                        e.controller = active;
+                        e.value = misses;
+                    });
                 }
-                plant.applied_nm
+                // A miss costs a liveness probe (one system call) and a look at the
+                // newest measurement; a dead controller is replaced at once rather than
+                // after `watchdog_ticks` misses.
+                let pid = plant.roster.get(&active).map(|e| e.pid).unwrap_or(0);
+                let alive = pid == 0 || process_exists(pid);
+                let measured = plant.measured(&ports, k);
+                if !alive {
+                    plant.fail_over(&ports, k, &format!("process {pid} is gone"), false);
+                } else if measured && plant.authority.on_miss() {
+                    let why = format!("missed {} deadlines in a row", config.plant.watchdog_ticks);
+                    plant.fail_over(&ports, k, &why, true);
+                }
+                if measured {
+                    let change = plant.starvation.on_measured(k);
+                    plant.report_starvation(&ports, k, change);
+                    plant.applied_nm
+                } else {
+                    let (torque, change) = plant.starvation.on_unmeasured(k, plant.applied_nm);
+                    plant.report_starvation(&ports, k, change);
+                    torque
+                }
             }
         };
         plant.applied_nm = plant.sim.step(k, torque_nm);
@@ -782,6 +859,8 @@ pub fn run(
         final_x_m: final_state[ix::X],
         deadline_misses: plant.counters.misses,
         rejected_commands: plant.counters.rejected,
+        impostor_commands: plant.counters.impostors,
+        starvation: plant.starvation.stats(),
         saturated_ticks: plant.counters.saturated,
         active_controller: plant.authority.active().as_str().into(),
         watchdog_events: plant.authority.watchdog_events(),

@@ -82,8 +82,13 @@ pub struct PlantSummary {
     pub final_x_m: f64,
     /// Ticks whose active command did not arrive in time (the last command was held).
     pub deadline_misses: u64,
-    /// Commands refused by validation (non-finite, absurd torque, bad name), never applied.
+    /// Commands refused by validation (non-finite, absurd torque, bad name, a tick not yet
+    /// published, an impostor's), never applied.
     pub rejected_commands: u64,
+    /// Of those, commands under the name of a controller whose live process is another.
+    pub impostor_commands: u64,
+    /// Ticks without a measurement, and the safe command they got.
+    pub starvation: crate::starvation::StarvationStats,
     /// Ticks whose applied torque hit the motor limit.
     pub saturated_ticks: u64,
     /// The controller active at the end (after any swaps and watchdog fail-overs).
