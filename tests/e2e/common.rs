@@ -112,6 +112,34 @@ pub fn alive(pid: u64) -> bool {
     }
 }
 
+/// The processes whose parent is `parent`, each with its first argument (the role a
+/// launcher started it as: `plant`, `logger`, …).
+pub fn children(parent: u32) -> Vec<(u32, String)> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        let ppid = stat
+            .rsplit(')')
+            .next()
+            .and_then(|rest| rest.split_whitespace().nth(1))
+            .and_then(|p| p.parse::<u32>().ok());
+        if ppid != Some(parent) {
+            continue;
+        }
+        let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        let role = cmdline
+            .split(|b| *b == 0)
+            .nth(1)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .unwrap_or_default();
+        found.push((pid, role));
+    }
+    found
+}
+
 /// `balance status --json` of a running graph, or `None` while it is not up (yet).
 pub fn status(domain: &str) -> Option<Value> {
     let out = run(

@@ -2,7 +2,9 @@
 //! logger: logger.rs). Killing sensor-noise starves the plant: it holds the last torque,
 //! then ramps it to zero, reports the starvation (events, status, summary) without blaming
 //! the controller, and the loop resumes once the launcher has restarted the sensor. A
-//! stopped sensor shows the whole safe command: hold, ramp, zero, and back.
+//! stopped sensor shows the whole safe command: hold, ramp, zero, and back. Killing the
+//! plant ends the run with a report; killing the whole graph, launcher included, leaves
+//! stale resources that `doctor` lists and `clean` (or the next `launch`) removes.
 
 use std::time::{Duration, Instant};
 
@@ -277,4 +279,197 @@ fn a_stopped_sensor_gets_hold_then_ramp_to_zero_torque_then_control_again() {
     );
     assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Starts a realtime graph in `domain` that runs until stopped, and waits until it ticks.
+fn start_endless(domain: &str) -> (std::process::Child, Value) {
+    let child = balance(&[
+        "launch",
+        "--mode",
+        "realtime",
+        "--duration",
+        "0",
+        "--domain",
+        domain,
+        "--quiet",
+        "--viewer",
+        "none",
+    ])
+    .spawn()
+    .unwrap();
+    let s = wait_ticks(domain, 500);
+    (child, s)
+}
+
+/// A short lockstep run in `domain`.
+fn launch_again(domain: &str) -> std::process::Output {
+    run(
+        &[
+            "launch",
+            "--mode",
+            "lockstep",
+            "--duration",
+            "1",
+            "--domain",
+            domain,
+            "--quiet",
+            "--viewer",
+            "none",
+        ],
+        LIMIT,
+    )
+}
+
+#[test]
+fn a_killed_plant_is_reported_and_the_same_domain_launches_again() {
+    let d = domain("kill-plant");
+    let (child, s) = start_endless(&d);
+    // A second graph in a domain in use is refused, and harms nothing.
+    let second = launch_again(&d);
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!("domain {d} is in use")) && !stderr.contains("started"),
+        "{stderr}"
+    );
+    let plant = s["plant"]["pid"].as_i64().unwrap();
+    // SAFETY: a process of our own test's graph.
+    unsafe { libc::kill(plant as i32, libc::SIGKILL) };
+    let out = wait_with_watchdog(child, LIMIT);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "a dead plant fails the run:
+{stderr}"
+    );
+    assert!(
+        stderr.contains(&format!(
+            "plant plant (pid {plant}) was killed by signal 9 (SIGKILL)"
+        )),
+        "the launcher names the role and the signal:
+{stderr}"
+    );
+    let s = summary(&out);
+    let error = s["error"].as_str().unwrap_or_default();
+    assert!(
+        error.contains("the plant") && error.contains("signal 9 (SIGKILL)"),
+        "{s}"
+    );
+    assert_eq!(s["plant_exit"]["signal"], 9, "{s}");
+    assert_eq!(s["domain"], d.as_str());
+    for p in s["processes"].as_array().unwrap() {
+        let pid = p["pid"].as_u64().unwrap();
+        assert!(!alive(pid), "{} (pid {pid}) outlived the plant", p["role"]);
+    }
+    assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
+    // The same domain again, with no clean-up by hand.
+    let again = launch_again(&d);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    assert_eq!(summary(&again)["ticks"], 1000);
+    assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
+}
+
+/// SIGKILLs the launcher of `child` and then each of its children: nothing of the graph
+/// gets to clean up. Returns the children's roles.
+fn kill_whole_graph(mut child: std::process::Child) -> Vec<String> {
+    let kids = children(child.id());
+    // SAFETY: our own child and its children.
+    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
+    let _ = child.wait();
+    for (pid, _) in &kids {
+        unsafe { libc::kill(*pid as i32, libc::SIGKILL) };
+    }
+    let start = Instant::now();
+    while kids.iter().any(|(pid, _)| alive(*pid as u64)) {
+        assert!(start.elapsed() < LIMIT, "killed processes still run");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut roles: Vec<String> = kids.into_iter().map(|(_, role)| role).collect();
+    roles.sort();
+    roles
+}
+
+fn doctor(domain: &str) -> String {
+    let out = run(&["doctor", "--domain", domain], LIMIT);
+    assert!(out.status.success());
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn a_graph_killed_with_its_launcher_is_listed_by_doctor_and_removed_by_clean() {
+    let d = domain("kill-all");
+    let (child, _) = start_endless(&d);
+    let roles = kill_whole_graph(child);
+    assert_eq!(
+        roles,
+        [
+            "controller",
+            "controller",
+            "controller",
+            "plant",
+            "sensor-noise"
+        ]
+    );
+    let report = doctor(&d);
+    let nodes: Vec<&str> = report.lines().filter(|l| l.contains(" pid ")).collect();
+    assert_eq!(nodes.len(), 5, "{report}");
+    assert!(nodes.iter().all(|l| l.ends_with("dead")), "{report}");
+    for role in ["plant", "sensor-noise", "controller-lqr"] {
+        assert!(
+            nodes.iter().any(|l| l.trim_start().starts_with(role)),
+            "{report}"
+        );
+    }
+    let files = leftovers(&d);
+    assert!(!files.is_empty(), "a killed graph leaves shared memory");
+    assert!(
+        report.contains(&format!("{} file(s) with prefix", files.len()))
+            && files.iter().all(|f| report.contains(f.as_str())),
+        "doctor lists every file:
+{report}"
+    );
+    assert!(
+        report.contains(&format!("balance clean --domain {d}")),
+        "{report}"
+    );
+
+    let out = run(&["clean", "--domain", &d], LIMIT);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("removed 5 dead node(s)"), "{text}");
+    let report = doctor(&d);
+    assert!(
+        report.contains("0 node(s)")
+            && report.contains("0 file(s)")
+            && report.contains("nothing left behind"),
+        "{report}"
+    );
+    assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
+    let run_dir = std::env::temp_dir().join(format!("balance-{d}"));
+    assert!(!run_dir.exists(), "{} is left", run_dir.display());
+}
+
+#[test]
+fn launch_cleans_up_after_a_graph_killed_with_its_launcher() {
+    let d = domain("kill-relaunch");
+    let (child, _) = start_endless(&d);
+    kill_whole_graph(child);
+    assert!(!leftovers(&d).is_empty());
+    let again = launch_again(&d);
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "domain {d} held what killed processes left behind; removed 5 dead node(s)"
+        )),
+        "{stderr}"
+    );
+    assert_eq!(summary(&again)["ticks"], 1000);
+    assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
+    assert!(doctor(&d).contains("nothing left behind"));
 }

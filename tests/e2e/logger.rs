@@ -374,23 +374,10 @@ fn logger_started_by_hand_records_events_and_reports_gaps() {
 
 /// The pid of the launcher's child started as `balance logger`.
 fn logger_pid(launcher: u32) -> Option<u32> {
-    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-        let ppid = stat
-            .rsplit(')')
-            .next()
-            .and_then(|rest| rest.split_whitespace().nth(1))
-            .and_then(|p| p.parse::<u32>().ok());
-        let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-        let args: Vec<&[u8]> = cmdline.split(|b| *b == 0).collect();
-        if ppid == Some(launcher) && args.get(1) == Some(&&b"logger"[..]) {
-            return Some(pid);
-        }
-    }
-    None
+    children(launcher)
+        .into_iter()
+        .find(|(_, role)| role == "logger")
+        .map(|(pid, _)| pid)
 }
 
 /// Forwards `child`'s stderr line by line (the launcher prints the web viewer's URL and the
@@ -487,7 +474,7 @@ fn killing_the_logger_leaves_the_plant_ticking() {
         "the plant's ticks have a gap"
     );
     assert!(
-        stderr.contains("logger logger") && stderr.contains("signal: 9"),
+        stderr.contains("logger logger") && stderr.contains("was killed by signal 9 (SIGKILL)"),
         "its exit is reported:\n{stderr}"
     );
     assert!(leftovers(&d).is_empty(), "left behind: {:?}", leftovers(&d));

@@ -5,6 +5,11 @@
 //! Stopping: Ctrl-C / SIGTERM is forwarded to every child; each ends its loop and drops its
 //! ports; after the children exit the launcher removes whatever the domain left behind, so
 //! no shared-memory file outlives the graph. A child that dies is reported with its status.
+//!
+//! Faults: a domain with live nodes is refused (two plants in one domain would fight); one
+//! with only dead ones — a graph killed with its launcher — is cleaned first, so `launch`
+//! again needs no manual clean-up. When the plant dies the run is over: the others are
+//! stopped at once, and the summary says how the plant ended (exit status 1).
 
 use std::path::PathBuf;
 use std::process::{Child, ExitCode, ExitStatus, Stdio};
@@ -56,6 +61,9 @@ pub(crate) struct Proc {
     pub(crate) status: Option<ExitStatus>,
     /// CPU time the process used (user + system) [s], from `wait4`'s resource usage.
     pub(crate) cpu_s: f64,
+    started: Instant,
+    /// How long it ran [s], once reaped.
+    pub(crate) ended_after_s: f64,
     signalled: u8,
 }
 
@@ -67,6 +75,8 @@ impl Proc {
             child,
             status: None,
             cpu_s: 0.0,
+            started: Instant::now(),
+            ended_after_s: 0.0,
             signalled: 0,
         }
     }
@@ -92,6 +102,7 @@ pub(crate) fn reap(p: &mut Proc) -> bool {
     }
     let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
     p.cpu_s = secs(usage.ru_utime) + secs(usage.ru_stime);
+    p.ended_after_s = p.started.elapsed().as_secs_f64();
     p.status = Some(ExitStatus::from_raw(status));
     true
 }
@@ -107,11 +118,72 @@ fn send_signal(p: &Proc, sig: libc::c_int) {
     unsafe { libc::kill(p.child.id() as libc::pid_t, sig) };
 }
 
+/// How a process ended, in words: "exited with code 1", "was killed by signal 9 (SIGKILL)".
+pub(crate) fn ended(status: &ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(code), _) => format!("exited with code {code}"),
+        (None, Some(sig)) => {
+            let name = match sig {
+                libc::SIGHUP => " (SIGHUP)",
+                libc::SIGINT => " (SIGINT)",
+                libc::SIGQUIT => " (SIGQUIT)",
+                libc::SIGILL => " (SIGILL)",
+                libc::SIGABRT => " (SIGABRT)",
+                libc::SIGBUS => " (SIGBUS)",
+                libc::SIGFPE => " (SIGFPE)",
+                libc::SIGKILL => " (SIGKILL)",
+                libc::SIGSEGV => " (SIGSEGV)",
+                libc::SIGPIPE => " (SIGPIPE)",
+                libc::SIGTERM => " (SIGTERM)",
+                _ => "",
+            };
+            format!("was killed by signal {sig}{name}")
+        }
+        (None, None) => format!("ended ({status})"),
+    }
+}
+
+/// The launcher's folder for a domain's run: the resolved config, the plant's and the
+/// logger's summaries. Removed at the end of a run; a killed launcher leaves it behind.
+pub(crate) fn run_dir(domain: &Domain) -> PathBuf {
+    std::env::temp_dir().join(format!("balance-{domain}"))
+}
+
+/// Refuses a domain in use; removes what killed processes left in it.
+fn prepare_domain(domain: &Domain) -> Result<()> {
+    let live: Vec<String> = clean::list_nodes(domain)?
+        .into_iter()
+        .filter(|n| n.alive)
+        .map(|n| format!("{} (pid {})", n.name, n.pid))
+        .collect();
+    if !live.is_empty() {
+        anyhow::bail!(
+            "domain {domain} is in use: {} live node(s): {}; stop that graph first, or launch in another --domain",
+            live.len(),
+            live.join(", ")
+        );
+    }
+    let cleaned = clean::clean_domain(domain)?;
+    let stale_dir = run_dir(domain).exists();
+    if !cleaned.is_empty() || stale_dir {
+        let _ = std::fs::remove_dir_all(run_dir(domain));
+        eprintln!(
+            "balance: domain {domain} held what killed processes left behind; removed {} dead node(s), {} file(s){}",
+            cleaned.dead_nodes,
+            cleaned.files.len(),
+            if stale_dir { " and the old run folder" } else { "" }
+        );
+    }
+    Ok(())
+}
+
 pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
     signal::install();
     let config = args.overrides.load()?;
     let domain = args.domain.clone().unwrap_or_else(Domain::fresh);
-    let run_dir = std::env::temp_dir().join(format!("balance-{domain}"));
+    prepare_domain(&domain)?;
+    let run_dir = run_dir(&domain);
     std::fs::create_dir_all(&run_dir)
         .with_context(|| format!("cannot create {}", run_dir.display()))?;
     let config_path = run_dir.join("config.toml");
@@ -238,15 +310,14 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
             }
         }
     });
-    let removed = clean::clean_domain(&domain)?;
+    let removed = clean::clean_domain(&domain)?.files;
     let leftovers = clean::leftover_files(&domain);
     if !leftovers.is_empty() {
         eprintln!("balance: {} file(s) of domain {domain} could not be removed; run `balance clean --domain {domain}`", leftovers.len());
     }
 
-    let plant_ok = procs
-        .iter()
-        .any(|p| p.role == "plant" && p.status.map(|s| s.success()).unwrap_or(false));
+    let plant = procs.iter().find(|p| p.role == "plant");
+    let plant_ok = plant.is_some_and(|p| p.status.is_some_and(|s| s.success()));
     let plant_summary: Option<Value> = std::fs::read_to_string(&summary_path)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
@@ -267,11 +338,32 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
         })
         .collect();
     let _ = std::fs::remove_dir_all(&run_dir);
-    let Some(Value::Object(mut summary)) = plant_summary else {
-        anyhow::bail!(
-            "the plant ended without a summary (see its error above); processes: {}",
-            Value::Array(processes)
-        );
+    let mut summary = match plant_summary {
+        Some(Value::Object(summary)) if plant_ok => summary,
+        _ => {
+            // No run summary: say how the plant ended, in the summary line too, so that a
+            // script reading it learns what happened without parsing stderr.
+            let (how, exit) = match plant.and_then(|p| p.status.map(|s| (p, s))) {
+                Some((p, status)) => (
+                    format!(
+                        "the plant (pid {}) {} after {:.1} s",
+                        p.child.id(),
+                        ended(&status),
+                        p.ended_after_s
+                    ),
+                    describe(&status),
+                ),
+                None => ("the plant did not start".to_owned(), Value::Null),
+            };
+            let error = format!("{how}; the run has no plant summary");
+            eprintln!(
+                "balance: error: {error}; the domain is clean, so `balance launch --domain {domain}` starts the graph again"
+            );
+            let mut s = serde_json::Map::new();
+            s.insert("error".into(), json!(error));
+            s.insert("plant_exit".into(), exit);
+            s
+        }
     };
     summary.insert("domain".into(), json!(domain.as_str()));
     summary.insert("processes".into(), Value::Array(processes));
@@ -294,20 +386,25 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
 
 /// Waits for every child; reports each exit, and offers each failure to `restart` (which
 /// may start a replacement) while the run goes on. When the plant has ended or a stop was
-/// requested, the others get `GRACE` to finish, then SIGTERM, then SIGKILL.
+/// requested, the others get `GRACE` to finish, then SIGTERM, then SIGKILL; when the plant
+/// failed, no final tick will come, so they get SIGTERM at once.
 pub(crate) fn supervise(procs: &mut Vec<Proc>, restart: &mut dyn FnMut(&Proc) -> Option<Proc>) {
     let mut wind_down: Option<Instant> = None;
     let mut forwarded = false;
+    let mut plant_failed = false;
     loop {
         let mut restarted = Vec::new();
         for p in procs.iter_mut().filter(|p| p.status.is_none()) {
             if reap(p) {
-                if let Some(status) = p.status.filter(|s| !s.success()) {
+                let failed = p.status.filter(|s| !s.success());
+                if let Some(status) = failed {
                     eprintln!(
-                        "balance: {} {} (pid {}) exited with {status}",
+                        "balance: {} {} (pid {}) {} after {:.1} s",
                         p.role,
                         p.name,
-                        p.child.id()
+                        p.child.id(),
+                        ended(&status),
+                        p.ended_after_s
                     );
                     if wind_down.is_none() && !signal::stop_requested() {
                         restarted.extend(restart(p));
@@ -315,10 +412,19 @@ pub(crate) fn supervise(procs: &mut Vec<Proc>, restart: &mut dyn FnMut(&Proc) ->
                 }
                 if p.role == "plant" && wind_down.is_none() {
                     wind_down = Some(Instant::now());
+                    plant_failed = failed.is_some();
                 }
             }
         }
         procs.extend(restarted);
+        if plant_failed {
+            plant_failed = false;
+            eprintln!("balance: without the plant the run is over; stopping the other processes");
+            for p in procs.iter_mut().filter(|p| p.status.is_none()) {
+                send_signal(p, libc::SIGTERM);
+                p.signalled = 1;
+            }
+        }
         if procs.iter().all(|p| p.status.is_some()) {
             return;
         }

@@ -151,7 +151,12 @@ pub fn controller(args: ControllerArgs) -> Result<ExitCode> {
 
 pub fn doctor(domain: &Domain) -> Result<ExitCode> {
     let nodes = clean::list_nodes(domain)?;
-    println!("domain {domain}: {} node(s)", nodes.len());
+    let dead = nodes.iter().filter(|n| !n.alive).count();
+    println!(
+        "domain {domain}: {} node(s), {} alive, {dead} dead",
+        nodes.len(),
+        nodes.len() - dead
+    );
     for n in &nodes {
         println!(
             "  {:<24} pid {:<8} {}",
@@ -169,21 +174,54 @@ pub fn doctor(domain: &Domain) -> Result<ExitCode> {
     for f in &files {
         println!("  {}", f.display());
     }
+    let run_dir = crate::launch::run_dir(domain);
+    let has_run_dir = run_dir.exists();
+    if has_run_dir {
+        println!("launcher run folder {}", run_dir.display());
+    }
+    let alive = nodes.len() - dead;
+    if alive > 0 {
+        println!("the graph is running; `balance clean` would remove the dead nodes only");
+    } else if dead > 0 || !files.is_empty() || has_run_dir {
+        println!("left behind by killed processes; `balance clean --domain {domain}` removes it");
+    } else {
+        println!("nothing left behind");
+    }
     Ok(ExitCode::SUCCESS)
 }
 
 pub fn clean(domain: &Domain) -> Result<ExitCode> {
-    let removed = clean::clean_domain(domain)?;
+    let cleaned = clean::clean_domain(domain)?;
     let alive = clean::list_nodes(domain)?
         .into_iter()
         .filter(|n| n.alive)
         .count();
     if alive > 0 {
         println!(
-            "domain {domain} still has {alive} live node(s); removed the dead ones' records only"
+            "domain {domain} still has {alive} live node(s); removed {} dead node(s) only",
+            cleaned.dead_nodes
         );
-    } else {
-        println!("domain {domain}: removed {} file(s)", removed.len());
+        return Ok(ExitCode::SUCCESS);
+    }
+    let run_dir = crate::launch::run_dir(domain);
+    let removed_dir = run_dir.exists() && std::fs::remove_dir_all(&run_dir).is_ok();
+    println!(
+        "domain {domain}: removed {} dead node(s), {} file(s){}",
+        cleaned.dead_nodes,
+        cleaned.files.len(),
+        if removed_dir {
+            " and the launcher's run folder"
+        } else {
+            ""
+        }
+    );
+    let left = clean::leftover_files(domain);
+    if !left.is_empty() {
+        bail!(
+            "{} file(s) of domain {domain} could not be removed (first: {}); check their owner and permissions",
+            left.len(),
+            left[0].display()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

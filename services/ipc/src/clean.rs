@@ -115,24 +115,42 @@ fn collect(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
     }
 }
 
-/// Removes dead nodes, then, if no node of the domain is alive any more, every file left
-/// with the domain's prefix. Returns the files it removed.
-pub fn clean_domain(domain: &Domain) -> Result<Vec<PathBuf>, IpcError> {
-    remove_dead_nodes(domain)?;
-    if list_nodes(domain)?.iter().any(|n| n.alive) {
-        return Ok(Vec::new());
+/// What [`clean_domain`] removed.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Cleaned {
+    /// Records of dead nodes (processes killed before they could clean up) removed, with
+    /// their ports.
+    pub dead_nodes: usize,
+    /// Files with the domain's prefix removed (only once no node of the domain lives).
+    pub files: Vec<PathBuf>,
+}
+
+impl Cleaned {
+    pub fn is_empty(&self) -> bool {
+        self.dead_nodes == 0 && self.files.is_empty()
     }
-    let files = leftover_files(domain);
-    let mut removed = Vec::new();
-    for file in files {
+}
+
+/// Removes dead nodes, then, if no node of the domain is alive any more, every file left
+/// with the domain's prefix.
+pub fn clean_domain(domain: &Domain) -> Result<Cleaned, IpcError> {
+    let dead_nodes = remove_dead_nodes(domain)?;
+    if list_nodes(domain)?.iter().any(|n| n.alive) {
+        return Ok(Cleaned {
+            dead_nodes,
+            files: Vec::new(),
+        });
+    }
+    let mut files = Vec::new();
+    for file in leftover_files(domain) {
         let ok = if file.is_dir() {
             std::fs::remove_dir_all(&file)
         } else {
             std::fs::remove_file(&file)
         };
         if ok.is_ok() {
-            removed.push(file);
+            files.push(file);
         }
     }
-    Ok(removed)
+    Ok(Cleaned { dead_nodes, files })
 }
