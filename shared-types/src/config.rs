@@ -33,6 +33,26 @@ pub struct Config {
     /// Weights of the running cost the logger reports.
     #[serde(default)]
     pub cost: CostConfig,
+    #[serde(default)]
+    pub logger: LoggerConfig,
+}
+
+/// The Rerun logger as `balance launch` runs it (its sinks are command-line options).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoggerConfig {
+    /// What `balance launch` does when the logger dies. A restarted logger records from the
+    /// current tick on, to a new file (`run.rrd` → `run.1.rrd`) with the same recording id,
+    /// and serves a new live view; the ticks in between are in neither.
+    pub restart: Restart,
+}
+
+impl Default for LoggerConfig {
+    fn default() -> Self {
+        Self {
+            restart: Restart::OnFailure,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -789,6 +809,11 @@ mod tests {
             ),
             ("r_force = 0.001", "r_force = nan", "cost.r_force = NaN"),
             ("r_force = 0.001", "r = 0.001", "unknown field `r`"),
+            (
+                "[logger]",
+                "[logger]\nviewer = \"web\"",
+                "unknown field `viewer`",
+            ),
             (
                 "starvation_hold_ms = 20",
                 "starvation_hold_ms = -5",

@@ -1,7 +1,8 @@
 //! The Rerun logger (issue 5): a lockstep run with `--save` gives a `.rrd` that holds every
 //! tick of every documented entity with the run's values; a logger started by hand records
 //! events and reports sequence gaps; killing the logger mid-run leaves the plant's ticks
-//! untouched. The `.rrd` files are read back with Rerun's own query API ([`crate::rrd`]).
+//! untouched, and the launcher's restarted logger records the rest of the run to
+//! `run.1.rrd`. The `.rrd` files are read back with Rerun's own query API ([`crate::rrd`]).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -425,7 +426,7 @@ pub fn wait_for_line(
 }
 
 #[test]
-fn killing_the_logger_leaves_the_plant_ticking() {
+fn a_killed_logger_leaves_the_plant_ticking_and_its_successor_records_on() {
     let dir = scratch("killlogger");
     let (rrd, traj) = (dir.join("run.rrd"), dir.join("traj.csv"));
     let d = domain("killlogger");
@@ -463,8 +464,10 @@ fn killing_the_logger_leaves_the_plant_ticking() {
     let s = summary(&out);
     assert_eq!(s["ticks"], 3000, "{s}");
     let procs = s["processes"].as_array().unwrap();
-    let logger = procs.iter().find(|p| p["role"] == "logger").unwrap();
-    assert_eq!(logger["exit"]["signal"], libc::SIGKILL, "{logger}");
+    let loggers: Vec<&serde_json::Value> = procs.iter().filter(|p| p["role"] == "logger").collect();
+    assert_eq!(loggers.len(), 2, "killed and restarted: {loggers:?}");
+    assert_eq!(loggers[0]["exit"]["signal"], libc::SIGKILL, "{s}");
+    assert_eq!(loggers[1]["exit"]["code"], 0, "{s}");
     let plant = procs.iter().find(|p| p["role"] == "plant").unwrap();
     assert_eq!(plant["exit"]["code"], 0, "{plant}");
     let seqs: Vec<i64> = trajectory(&traj).iter().map(|r| r.seq).collect();
@@ -473,10 +476,39 @@ fn killing_the_logger_leaves_the_plant_ticking() {
         (0..=3000).collect::<Vec<_>>(),
         "the plant's ticks have a gap"
     );
+    let second = dir.join("run.1.rrd");
     assert!(
-        stderr.contains("logger logger") && stderr.contains("was killed by signal 9 (SIGKILL)"),
-        "its exit is reported:\n{stderr}"
+        stderr.contains("logger logger")
+            && stderr.contains("was killed by signal 9 (SIGKILL)")
+            && stderr.contains(&format!("the recording goes on in {}", second.display())),
+        "its exit and restart are reported:\n{stderr}"
     );
+    assert_eq!(
+        s["logger"]["recordings"],
+        serde_json::json!([rrd, second]),
+        "{}",
+        s["logger"]
+    );
+    // The first file holds the run from tick 0 up to the kill, the second from its start to
+    // the final tick, each without a hole, both under the run's recording id.
+    let first = Recording::open(&rrd);
+    let before = ticks(&first.scalars("/robot/pitch/true"));
+    let rec = Recording::open(&second);
+    let after = ticks(&rec.scalars("/robot/pitch/true"));
+    assert_eq!(
+        (first.recording_id.as_str(), rec.recording_id.as_str()),
+        (d.as_str(), d.as_str())
+    );
+    assert!(rec.has_blueprint);
+    assert_eq!(before.first(), Some(&0));
+    let (start, end) = (after[0], *after.last().unwrap());
+    assert!(
+        start > *before.last().unwrap(),
+        "the second file starts after the first ends"
+    );
+    assert_eq!(end, 3000, "the restarted logger records to the final tick");
+    assert_eq!(after, (start..=end).collect::<Vec<_>>());
+    assert_eq!(before, (0..=*before.last().unwrap()).collect::<Vec<_>>());
     assert!(leftovers(&d).is_empty(), "left behind: {:?}", leftovers(&d));
     let _ = std::fs::remove_dir_all(dir);
 }

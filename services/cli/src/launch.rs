@@ -269,8 +269,14 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
     }
 
     let mut restarts: std::collections::BTreeMap<String, u32> = Default::default();
+    // Each logger writes its own stats file and, with --save, its own .rrd (numbered after
+    // the first); the summary reports the last logger's counts and every recording.
+    let mut logger_stats = logger_stats;
+    let mut recordings: Vec<PathBuf> = args.sinks.save.iter().cloned().collect();
     supervise(&mut procs, &mut |p| {
-        let (policy, args) = match p.role {
+        // A restarted logger's stats file and recording, taken on once it runs.
+        let mut logger_files = None;
+        let (policy, extra) = match p.role {
             "controller" => (
                 config
                     .controllers
@@ -280,6 +286,22 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
                 vec!["--name".to_string(), p.name.clone()],
             ),
             "sensor-noise" => (Some(config.sensor.restart), vec![]),
+            "logger" => {
+                let n = restarts.get(&p.name).copied().unwrap_or(0) + 1;
+                let sinks = crate::logger_cmd::SinkArgs {
+                    save: args
+                        .sinks
+                        .save
+                        .as_deref()
+                        .map(|path| crate::logger_cmd::numbered(path, n)),
+                    ..args.sinks.clone()
+                };
+                let stats = run_dir.join(format!("logger-stats.{n}.json"));
+                let ready = run_dir.join(format!("logger-ready.{n}"));
+                let extra = crate::logger_cmd::child_args(&sinks, &ready, &stats);
+                logger_files = Some((stats, sinks.save));
+                (Some(config.logger.restart), extra.unwrap_or_default())
+            }
             _ => (None, vec![]),
         };
         if policy != Some(Restart::OnFailure) {
@@ -294,7 +316,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
             return None;
         }
         *count += 1;
-        match spawn(p.role, p.name.clone(), args) {
+        match spawn(p.role, p.name.clone(), extra) {
             Ok(new) => {
                 eprintln!(
                     "balance: restarted {} {} (pid {}; restart {count} of {MAX_RESTARTS})",
@@ -302,6 +324,13 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
                     p.name,
                     new.child.id()
                 );
+                if let Some((stats, save)) = logger_files {
+                    if let Some(path) = &save {
+                        eprintln!("balance: the recording goes on in {}", path.display());
+                    }
+                    logger_stats = stats;
+                    recordings.extend(save);
+                }
                 Some(new)
             }
             Err(e) => {
@@ -367,7 +396,10 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
     };
     summary.insert("domain".into(), json!(domain.as_str()));
     summary.insert("processes".into(), Value::Array(processes));
-    if let Some(logger) = logger_summary {
+    if let Some(mut logger) = logger_summary {
+        if args.sinks.save.is_some() {
+            logger["recordings"] = json!(recordings);
+        }
         summary.insert("logger".into(), logger);
     }
     summary.insert("cleaned_files".into(), json!(removed.len()));

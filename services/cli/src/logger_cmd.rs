@@ -1,7 +1,8 @@
 //! `balance logger` (the Rerun logger as a role) and the sink options `balance launch` shares
 //! with it: `--viewer`, `--save`, `--decimate`. The launcher uses [`child_args`] to start the
 //! logger and [`wait_ready`] to let it subscribe before the plant's first tick; the logger is
-//! an observer, so a logger that fails to start or dies is reported and the run goes on.
+//! an observer, so a logger that fails to start or dies is reported and the run goes on (a
+//! dead one is restarted under `logger.restart`, recording to a [`numbered`] file).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -95,6 +96,18 @@ pub fn child_args(sinks: &SinkArgs, ready: &Path, stats: &Path) -> Option<Vec<St
     Some(extra)
 }
 
+/// The file a restarted logger records to: `run.rrd` becomes `run.1.rrd`, `run.2.rrd`, …
+/// A new file rather than appending: a killed logger may have left half a message at the end
+/// of its file. Both carry the run's recording id, so Rerun shows them as one recording.
+pub fn numbered(path: &Path, n: u32) -> PathBuf {
+    let stem = path.file_stem().unwrap_or_default().to_string_lossy();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}.{n}.{}", ext.to_string_lossy()),
+        None => format!("{stem}.{n}"),
+    };
+    path.with_file_name(name)
+}
+
 /// Waits until the logger has subscribed (it creates `ready`), has exited, or
 /// [`READY_TIMEOUT`] passed; the run starts in every case, since nothing needs the logger.
 pub(crate) fn wait_ready(logger: &mut Proc, ready: &Path) {
@@ -123,6 +136,18 @@ pub(crate) fn wait_ready(logger: &mut Proc, ready: &Path) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn restarted_loggers_record_to_numbered_files() {
+        for (path, n, expect) in [
+            ("run.rrd", 1, "run.1.rrd"),
+            ("/tmp/x/run.rrd", 2, "/tmp/x/run.2.rrd"),
+            ("out/run", 1, "out/run.1"),
+            ("a.b.rrd", 3, "a.b.3.rrd"),
+        ] {
+            assert_eq!(numbered(Path::new(path), n), PathBuf::from(expect));
+        }
+    }
 
     #[test]
     fn child_args_pass_every_sink_option() {
