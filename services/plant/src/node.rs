@@ -180,6 +180,13 @@ impl<'c> Plant<'c> {
                         e.controller = c.controller
                     });
                 }
+                // Garbage under the name of a controller whose live process is another is an
+                // impostor's: it must not make the watchdog drop the genuine controller.
+                let holder = self.roster.get(&c.controller).map(|e| e.pid);
+                if holder.is_some_and(|pid| pid != c.pid && process_exists(pid)) {
+                    self.counters.impostors += 1;
+                    continue;
+                }
                 if c.controller == active && c.controller.is_valid() {
                     return Some(Err(why));
                 }
