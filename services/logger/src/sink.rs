@@ -232,12 +232,25 @@ impl Sinks {
         };
         let file = match save {
             Some(path) => {
-                let rec = builder(id, controllers).save(path).map_err(|e| {
+                let cannot = || {
                     sink_err(format!(
                         "cannot write {}; check the folder exists and is writable",
                         path.display()
-                    ))(&e)
-                })?;
+                    ))
+                };
+                // Without Rerun's footer: to write it at the end, the encoder keeps metadata
+                // of every chunk in memory (about 70 kB per second of run here), so a long run
+                // would grow the logger without bound. `rerun rrd optimize` adds it later.
+                let sink = rerun::sink::FileSink::with_options(
+                    path,
+                    rerun::sink::FileSinkOptions {
+                        write_footer: false,
+                    },
+                )
+                .map_err(|e| cannot()(&e))?;
+                let rec = builder(id, controllers)
+                    .set_sinks(vec![Box::new(sink) as Box<dyn rerun::sink::LogSink>])
+                    .map_err(|e| cannot()(&e))?;
                 Some(Writer::start("file", rec, 256, Duration::MAX)?)
             }
             None => None,
