@@ -385,9 +385,13 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
                 None => ("the plant did not start".to_owned(), Value::Null),
             };
             let error = format!("{how}; the run has no plant summary");
-            eprintln!(
-                "balance: error: {error}; the domain is clean, so `balance launch --domain {domain}` starts the graph again"
-            );
+            if leftovers.is_empty() {
+                eprintln!(
+                    "balance: error: {error}; the domain is clean, so `balance launch --domain {domain}` starts the graph again"
+                );
+            } else {
+                eprintln!("balance: error: {error}");
+            }
             let mut s = serde_json::Map::new();
             s.insert("error".into(), json!(error));
             s.insert("plant_exit".into(), exit);
