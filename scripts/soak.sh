@@ -140,7 +140,8 @@ if [ "$ring" = 1 ]; then
 fi
 
 fail=0
-verdict() { if [ "$1" = 1 ]; then echo "PASS"; else echo "FAIL"; fail=1; fi; }
+# Sets $v to PASS or FAIL (and $fail); not called in $(…), whose subshell would lose $fail.
+verdict() { if [ "$1" = 1 ]; then v=PASS; else v=FAIL; fail=1; fi; }
 pct() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.4f", (b > 0 ? 100 * a / b : 0) }'; }
 
 echo
@@ -155,10 +156,11 @@ ticks=$(jq .ticks "$s"); misses=$(jq .deadline_misses "$s")
 echo "  launcher exit status $launch_status; ticks $ticks; fell $(jq .fell "$s"); watchdog events $(jq .watchdog_events "$s"); starvation episodes $(jq .starvation.episodes "$s")"
 echo "  swaps $swap_ok ok, $swap_failed refused; pushes $push_ok ok, $push_failed refused; control requests $(jq .control_requests "$s")"
 echo "  loop latency p50 / p99 / p99.9 / max: $(jq -r '.latency | "\(.p50_us) / \(.p99_us) / \(.p999_us) / \(.max_us) µs"' "$s")"
-echo "  deadline misses: graph $misses of $ticks ticks ($(pct "$misses" "$ticks") %)"
+echo "  deadline misses: graph $misses of $ticks ticks ($(pct "$misses" "$ticks") %), $(jq .starvation.unmeasured_misses "$s") of them without a measurement either (longest gap $(jq .starvation.longest_unmeasured_ticks "$s") ticks)"
 if [ -n "$ring_misses" ]; then
   ok=$(awk -v g="$misses" -v t="$ticks" -v r="$ring_misses" -v c="$count" 'BEGIN { print (g / t <= r / c) ? 1 : 0 }')
-  echo "                   raw ring $ring_misses of $count round trips ($(pct "$ring_misses" "$count") %)  -> $(verdict "$ok") (graph <= ring)"
+  verdict "$ok"
+  echo "                   raw ring $ring_misses of $count round trips ($(pct "$ring_misses" "$count") %)  -> $v (graph <= ring)"
 else
   echo "                   (no ring run: compare with docs/PERFORMANCE.md, 1 kHz event waits)"
 fi
@@ -177,12 +179,15 @@ for pid in $(printf '%s\n' "${!role_of[@]}" | sort -n); do
   worst=$(awk -v w="$worst" -v g="$growth" 'BEGIN { print (g > w) ? g : w }')
 done
 ok=$(awk -v w="$worst" 'BEGIN { print (w <= 5) ? 1 : 0 }')
-echo "  largest RSS growth ${worst} %  -> $(verdict "$ok") (<= 5 %)"
+verdict "$ok"
+echo "  largest RSS growth ${worst} %  -> $v (<= 5 %)"
 if [ "$logger" = 1 ]; then
   echo "  logger: $(jq -r '.logger | "\(.samples) samples, \(.lost_samples) lost, \(.file.dropped) rows dropped, CPU \(.cpu_share * 1000 | round / 10) % of a core"' "$s"); recording $(du -m "$work/soak.rrd" | cut -f1) MB (deleted)"
 fi
-echo "  files the domain left behind: $graph_leftovers  -> $(verdict "$([ "$graph_leftovers" = 0 ] && echo 1 || echo 0)") (zero)"
+verdict "$([ "$graph_leftovers" = 0 ] && echo 1 || echo 0)"
+echo "  files the domain left behind: $graph_leftovers  -> $v (zero)"
 if [ -s "$work/control.err" ]; then
   echo "  control-plane refusals:"; sort "$work/control.err" | uniq -c | sed 's/^/    /'
 fi
+if [ "$fail" = 0 ]; then echo "soak: every target met"; else echo "soak: a target was missed (exit status 1)"; fi
 exit "$fail"
