@@ -187,6 +187,18 @@ pub struct Push {
     pub impulse_ns: f64,
 }
 
+/// A swap of the active controller at simulated time `at_s`: what `balance swap --at-tick`
+/// asks for live, written down so that a lockstep swap experiment repeats exactly.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SwapAt {
+    pub at_s: f64,
+    /// The controller that takes over; it must be configured.
+    pub to: ControllerName,
+    #[serde(default)]
+    pub transition: crate::control::Transition,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConfig {
@@ -221,6 +233,8 @@ pub struct PlantConfig {
     pub initial: InitialState,
     #[serde(default)]
     pub pushes: Vec<Push>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub swaps: Vec<SwapAt>,
     /// Lockstep: how long to wait for a command before holding the last one and counting a
     /// miss [ms] (a stuck controller must not hang the plant).
     #[serde(default = "default_command_timeout_ms")]
@@ -599,6 +613,21 @@ impl Config {
                 )));
             }
         }
+        for (i, swap) in plant.swaps.iter().enumerate() {
+            if !(swap.at_s.is_finite() && swap.at_s > 0.0) {
+                return Err(ConfigError::Invalid(format!(
+                    "plant.swaps[{i}].at_s = {} must be a finite time after the start [s]; to start with a controller, make it plant.active_controller",
+                    swap.at_s
+                )));
+            }
+            if !names.contains(&swap.to.as_str()) {
+                return Err(ConfigError::Invalid(format!(
+                    "plant.swaps[{i}].to = {:?} is not a configured controller; configured: {}",
+                    swap.to.as_str(),
+                    names.join(", ")
+                )));
+            }
+        }
         if !names.contains(&plant.active_controller.as_str()) {
             names.sort_unstable();
             return Err(ConfigError::Invalid(format!(
@@ -736,6 +765,16 @@ mod tests {
                 "# [[plant.pushes]]\n# at_s = 2.0\n# impulse_ns = 0.05",
                 "[[plant.pushes]]\nat_s = -2.0\nimpulse_ns = 0.05",
                 "plant.pushes[0].at_s = -2",
+            ),
+            (
+                "# [[plant.swaps]]",
+                "[[plant.swaps]]\nat_s = 1.0\nto = \"pdi\"\n#",
+                "plant.swaps[0].to = \"pdi\" is not a configured controller",
+            ),
+            (
+                "# [[plant.swaps]]",
+                "[[plant.swaps]]\nat_s = 1.0\nto = \"pid\"\ntransition = \"soft\"\n#",
+                "unknown variant `soft`",
             ),
             (
                 "restart = \"on-failure\"",

@@ -45,9 +45,11 @@ impl RequestKind {
 
 /// How the plant hands over at a swap.
 #[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Transition {
     /// Ramp from the torque applied last to the new controller's over `plant.transition_ms`.
+    #[default]
     Bumpless = 1,
     /// Apply the new controller's command as it is from the first tick.
     Hard = 2,

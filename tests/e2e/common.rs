@@ -156,7 +156,11 @@ pub fn status(domain: &str) -> Option<Value> {
 /// no node of it lives.
 pub struct EventWatch {
     events: balance_ipc::Subscriber<balance_types::Event>,
-    _graph: balance_ipc::Graph,
+    control: balance_ipc::Client<
+        balance_types::control::ControlRequest,
+        balance_types::control::ControlReply,
+    >,
+    graph: balance_ipc::Graph,
 }
 
 impl EventWatch {
@@ -166,10 +170,25 @@ impl EventWatch {
         let events = graph
             .subscriber(balance_types::services::EVENTS, None)
             .unwrap();
+        let control = graph.client(balance_types::services::CONTROL).unwrap();
         Self {
             events,
-            _graph: graph,
+            control,
+            graph,
         }
+    }
+
+    /// The plant's status, asked from this process: answered at the next tick boundary,
+    /// without the start-up time of a `balance status` process (long on a loaded machine).
+    pub fn status(&self) -> Value {
+        let request = balance_types::control::ControlRequest::new(
+            balance_types::control::RequestKind::Status,
+        );
+        let reply = self
+            .control
+            .call(request, self.graph.domain(), Duration::from_secs(5))
+            .expect("the plant answers a status request");
+        serde_json::from_str(reply.text()).expect("the status is JSON")
     }
 
     /// Appends every event received since the last call.

@@ -201,11 +201,15 @@ fn a_stopped_sensor_gets_hold_then_ramp_to_zero_torque_then_control_again() {
     wait_ticks(&d, 1000);
     let watch = EventWatch::join(&d);
     let pid = sensor_pid(&d);
+    // The stop lasts STOP whatever else this machine does (a longer one would let the robot
+    // fall under the zero torque after the ramp, and prove nothing more).
+    const STOP: Duration = Duration::from_millis(300);
+    let stopped = Instant::now();
     // SAFETY: a process of our own test's graph; it is continued below.
     unsafe { libc::kill(pid, libc::SIGSTOP) };
     let mut events = events_until(&watch, EventKind::Starved, Duration::from_secs(5));
-    std::thread::sleep(Duration::from_millis(400));
-    let during = status(&d).expect("the plant answers while starved");
+    let during = watch.status();
+    std::thread::sleep(STOP.saturating_sub(stopped.elapsed()));
     // SAFETY: as above.
     unsafe { libc::kill(pid, libc::SIGCONT) };
     events.extend(events_until(&watch, EventKind::Fed, Duration::from_secs(5)));
@@ -237,8 +241,8 @@ fn a_stopped_sensor_gets_hold_then_ramp_to_zero_torque_then_control_again() {
     );
     let held = find(&events, EventKind::Starved).value;
     assert!(
-        f - b >= 300,
-        "starved from tick {b} to {f}, not for the 400 ms stop"
+        f - b >= 250,
+        "starved from tick {b} to {f}, not for the 300 ms stop (less the {HOLD} ms hold)"
     );
     let rows = applied_torques(&traj);
     // Row j + 1 holds the torque applied over tick j.

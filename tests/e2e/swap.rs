@@ -82,17 +82,24 @@ fn finish(child: Child) -> Value {
 #[test]
 fn lockstep_swap_keeps_the_plant_and_bumpless_is_ten_times_smoother() {
     let dir = scratch("swap-lockstep");
-    let cfg = config(
-        &dir,
-        "c.toml",
-        "lockstep",
-        65.0,
-        "pid",
-        "lqr",
-        &format!("{PID}{LQR_PITCH}"),
-    );
     let mut steps = Vec::new();
     for transition in ["hard", "bumpless"] {
+        // Scheduled in the config for 60 s of simulated time, so both runs swap in the same
+        // state, however fast this machine runs the lockstep loop (a live `balance swap
+        // --at-tick` could arrive after the tick on a loaded machine; the realtime test
+        // below sends one).
+        let swap = format!(
+            "[[plant.swaps]]\nat_s = 60.0\nto = \"lqr\"\ntransition = \"{transition}\"\n\n"
+        );
+        let cfg = config(
+            &dir,
+            &format!("{transition}.toml"),
+            "lockstep",
+            65.0,
+            "pid",
+            "lqr",
+            &format!("{swap}{PID}{LQR_PITCH}"),
+        );
         let d = domain(&format!("swap-{transition}"));
         let traj = dir.join(format!("{transition}.csv"));
         let child = launch(&[
@@ -103,37 +110,15 @@ fn lockstep_swap_keeps_the_plant_and_bumpless_is_ten_times_smoother() {
             "--trajectory",
             traj.to_str().unwrap(),
         ]);
-        let before = wait_status(&d, LIMIT, "the graph", |s| {
-            s["ticks"].as_u64().unwrap_or(0) > 0
-        });
-        let plant_pid = before["plant"]["pid"].clone();
-        // Scheduled for 60 s of simulated time, so both runs swap in the same state.
-        let out = run(
-            &[
-                "swap",
-                "lqr",
-                "--transition",
-                transition,
-                "--at-tick",
-                "60000",
-                "--domain",
-                &d,
-            ],
-            LIMIT,
-        );
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let during = status(&d);
         let s = finish(child);
-        if let Some(during) = during {
-            assert_eq!(
-                during["plant"]["pid"], plant_pid,
-                "the plant process changed"
-            );
-        }
+        let plants: Vec<&Value> = s["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|p| p["role"] == "plant")
+            .collect();
+        assert_eq!(plants.len(), 1, "one plant process for the whole run: {s}");
+        assert_eq!(plants[0]["exit"]["code"], 0, "{s}");
         assert_eq!(s["fell"], false, "{transition}: {s}");
         assert_eq!(s["active_controller"], "lqr");
         assert_eq!(s["deadline_misses"], 0, "a tick went without its command");
@@ -181,7 +166,7 @@ fn realtime_swap_keeps_ticking_and_its_latency_is_ordinary() {
         &dir,
         "c.toml",
         "realtime",
-        4.0,
+        5.0,
         "pid",
         "lqr",
         &format!("{PID}{LQR_FULL}"),
@@ -192,14 +177,44 @@ fn realtime_swap_keeps_ticking_and_its_latency_is_ordinary() {
         s["ticks"].as_u64().unwrap_or(0) > 1000
     });
     let out = run(&["swap", "lqr", "--domain", &d], LIMIT);
+    let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // "swapped pid -> lqr at tick T (bumpless)": then back to pid, scheduled 1 s later.
+    let tick: u64 = text
+        .split("at tick ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no tick in the swap reply: {text}"));
+    let back = (tick + 1000).to_string();
+    let out = run(
+        &[
+            "swap",
+            "pid",
+            "--at-tick",
+            &back,
+            "--transition",
+            "hard",
+            "--domain",
+            &d,
+        ],
+        LIMIT,
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains(&format!("scheduled at tick {back}")),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = finish(child);
-    assert_eq!(s["ticks"], 4000, "the plant stopped ticking");
-    assert_eq!(s["active_controller"], "lqr");
+    assert_eq!(s["ticks"], 5000, "the plant stopped ticking");
+    assert_eq!(s["active_controller"], "pid");
+    assert_eq!(s["last_swap"]["tick"].to_string(), back, "{s}");
+    assert_eq!(s["last_swap"]["transition"], "hard");
     assert_eq!(s["fell"], false);
     let latency = s["last_swap"]["latency_us"].as_f64().expect("swap latency");
     let p999 = s["latency"]["p999_us"].as_f64().unwrap();

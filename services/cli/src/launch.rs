@@ -362,7 +362,6 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
                 "pid": p.child.id(),
                 "exit": p.status.as_ref().map(describe),
                 "cpu_s": p.cpu_s,
-                "cpu_s": p.cpu_s,
             })
         })
         .collect();

@@ -16,8 +16,9 @@
 //!    to zero torque), which is not the controller's fault and not the watchdog's business;
 //! 4. integrate one tick; in realtime, sleep until the next tick's absolute start time.
 //!
-//! Tick 0 waits up to `startup_timeout_ms` in both modes, while the other processes start;
-//! the realtime clock starts when its command arrives. The last state of a run carries
+//! Tick 0 waits up to `startup_timeout_ms` in both modes, while the other processes start,
+//! until every configured controller has answered it (past the timeout it starts with the
+//! active controller alone, and says who is missing); the realtime clock starts then. The last state of a run carries
 //! [`flags::FINAL`] so that every process downstream ends cleanly.
 
 use std::io::Write;
@@ -129,7 +130,9 @@ struct Plant<'c> {
     last_reject_event: Option<u64>,
     fall_reported: bool,
     /// A swap requested for a later tick: (controller, transition, tick).
-    scheduled_swap: Option<(ControllerName, Transition, u64)>,
+    /// Swaps waiting for their tick (the config's `plant.swaps` and live `--at-tick`
+    /// requests), in tick order.
+    scheduled_swaps: Vec<(ControllerName, Transition, u64)>,
 }
 
 impl<'c> Plant<'c> {
@@ -327,7 +330,7 @@ impl<'c> Plant<'c> {
                             None,
                         );
                     }
-                    self.scheduled_swap = Some((to, transition, request.at_tick));
+                    self.schedule_swap(to, transition, request.at_tick);
                     let reply = json!({ "scheduled": { "to": to.as_str(), "tick": request.at_tick, "transition": transition.name() } });
                     return (ControlReply::ok(&reply.to_string()), None);
                 }
@@ -439,6 +442,22 @@ impl<'c> Plant<'c> {
         self.authority.swap(to, transition, k, SwapReason::Request);
         self.authority.note_swap(from_last, None);
         Ok(from)
+    }
+
+    /// Queues a swap for tick `at`, after the ones already due at or before it.
+    fn schedule_swap(&mut self, to: ControllerName, transition: Transition, at: u64) {
+        let i = self.scheduled_swaps.partition_point(|(_, _, t)| *t <= at);
+        self.scheduled_swaps.insert(i, (to, transition, at));
+    }
+
+    /// The configured controllers not (or no longer) in the roster.
+    fn missing_controllers(&self) -> Vec<ControllerName> {
+        self.config
+            .controllers
+            .iter()
+            .map(|c| c.name)
+            .filter(|n| !self.roster.alive(n))
+            .collect()
     }
 
     fn running_names(&self) -> String {
@@ -564,8 +583,12 @@ pub fn run(
         last_miss_event: None,
         last_reject_event: None,
         fall_reported: false,
-        scheduled_swap: None,
+        scheduled_swaps: Vec::new(),
     };
+    for swap in &config.plant.swaps {
+        let at = (swap.at_s * config.run.rate_hz).round() as u64;
+        plant.schedule_swap(swap.to, swap.transition, at);
+    }
 
     let mut trajectory: Vec<Row> = match (&opts.trajectory, total_ticks) {
         (Some(_), Some(n)) => Vec::with_capacity(n as usize + 1),
@@ -603,8 +626,12 @@ pub fn run(
                 });
             }
         }
-        if let Some((to, transition, at)) = plant.scheduled_swap.filter(|(_, _, at)| *at <= k) {
-            plant.scheduled_swap = None;
+        while plant
+            .scheduled_swaps
+            .first()
+            .is_some_and(|(_, _, at)| *at <= k)
+        {
+            let (to, transition, at) = plant.scheduled_swaps.remove(0);
             let _ = plant.drain_commands(&ports, k);
             match plant.try_swap(to, transition, k) {
                 Ok(from) => {
@@ -716,6 +743,10 @@ pub fn run(
                 }
             };
             let mut command = None;
+            // Tick 0: the active controller's answer, held until every configured controller
+            // has answered too, so that the run (and, in lockstep, every shadow's and the
+            // fallback's view of it) starts with the whole graph up.
+            let mut first = None;
             let mut retransmit_at = published + RETRANSMIT_NANOS;
             let mut liveness_at = published + LIVENESS_CHECK_NANOS;
             loop {
@@ -724,7 +755,19 @@ pub fn run(
                 } else {
                     deadline
                 };
-                match waiter.wait(&ports.commands, until, || plant.drain_commands(&ports, k)) {
+                let poll = || {
+                    let c = plant.drain_commands(&ports, k);
+                    if k > 0 {
+                        return c;
+                    }
+                    first = first.take().or(c);
+                    if first.is_some() && plant.missing_controllers().is_empty() {
+                        first.take()
+                    } else {
+                        None
+                    }
+                };
+                match waiter.wait(&ports.commands, until, poll) {
                     Wake::Ready(c) => {
                         command = Some(c);
                         break;
@@ -733,6 +776,21 @@ pub fn run(
                     Wake::Timeout => {
                         let now = time::now_nanos();
                         if now >= deadline {
+                            if let Some(c) = first.take() {
+                                let missing = plant.missing_controllers();
+                                let text = format!(
+                                    "starting without {}: no answer within startup_timeout_ms = {}",
+                                    missing
+                                        .iter()
+                                        .map(|n| n.as_str())
+                                        .collect::<Vec<_>>()
+                                        .join(", "),
+                                    config.plant.startup_timeout_ms
+                                );
+                                eprintln!("plant: {text}");
+                                plant.emit(&ports, EventKind::Left, k, &text, |_| {});
+                                command = Some(c);
+                            }
                             break;
                         }
                         if now >= liveness_at {
