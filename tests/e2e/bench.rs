@@ -34,7 +34,11 @@ fn quick_bench_reports_every_figure() {
                 .unwrap()
                 > 0.0
         );
-        assert_eq!(l["by_wait"][wait]["fell"], false);
+        assert_eq!(
+            l["by_wait"][wait]["fell"], false,
+            "lockstep {wait}: {}",
+            l["by_wait"][wait]
+        );
     }
     let rt = r["realtime"].as_array().unwrap();
     assert_eq!(rt.len(), 3, "two hybrid rates and 1 kHz event");

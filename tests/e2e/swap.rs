@@ -42,6 +42,11 @@ const LQR_PITCH: &str =
 const LQR_FULL: &str = "[[controllers]]\nname = \"lqr\"\nalgo = \"lqr\"\npreset = \"full\"\n\n";
 const FUZZY: &str = "[[controllers]]\nname = \"fuzzy\"\nalgo = \"fuzzy\"\npreset = \"paper\"\n\n";
 
+/// A paper-50 PID controller table named `name` with an injected `fault`.
+fn faulty_pid(name: &str, fault: &str) -> String {
+    format!("[[controllers]]\nname = \"{name}\"\nalgo = \"pid\"\npreset = \"paper-50\"\nfault = \"{fault}\"\n\n")
+}
+
 /// Polls `balance status` until `pred` holds (or fails the test after `limit`).
 fn wait_status(domain: &str, limit: Duration, what: &str, pred: impl Fn(&Value) -> bool) -> Value {
     let start = Instant::now();
@@ -271,7 +276,6 @@ fn killing_the_active_controller_engages_the_fallback() {
 #[test]
 fn nan_commands_are_rejected_and_the_fallback_takes_over() {
     let dir = scratch("nan");
-    let bad = "[[controllers]]\nname = \"bad\"\nalgo = \"pid\"\npreset = \"paper-50\"\nfault = \"nan-after=1000\"\n\n";
     let cfg = config(
         &dir,
         "c.toml",
@@ -279,18 +283,30 @@ fn nan_commands_are_rejected_and_the_fallback_takes_over() {
         5.0,
         "bad",
         "pid",
-        &format!("{bad}{PID}"),
+        &format!("{}{PID}", faulty_pid("bad", "nan-after=1000")),
     );
-    let d = domain("nan");
-    let traj = dir.join("t.csv");
-    let s = finish(launch(&[
-        "--config",
-        &cfg,
-        "--domain",
-        &d,
-        "--trajectory",
-        traj.to_str().unwrap(),
-    ]));
+    // Twice: lockstep waits for every shadow on every tick, so the fallback takes over in
+    // the same state each time and the two trajectories are byte-identical.
+    let mut runs = Vec::new();
+    for i in 0..2 {
+        let d = domain("nan");
+        let traj = dir.join(format!("t{i}.csv"));
+        let s = finish(launch(&[
+            "--config",
+            &cfg,
+            "--domain",
+            &d,
+            "--trajectory",
+            traj.to_str().unwrap(),
+        ]));
+        runs.push((s, std::fs::read(&traj).unwrap()));
+    }
+    assert!(
+        runs[0].1 == runs[1].1,
+        "two lockstep runs with a fail-over differ"
+    );
+    let (s, text) = &runs[0];
+    let text = String::from_utf8_lossy(text);
     assert!(s["rejected_commands"].as_u64().unwrap() >= 1, "{s}");
     assert_eq!(s["watchdog_events"], 1);
     assert_eq!(s["active_controller"], "pid");
@@ -299,7 +315,6 @@ fn nan_commands_are_rejected_and_the_fallback_takes_over() {
         s["last_swap"]["tick"], 1000,
         "the first NaN (step 1001 answers tick 1000) switches at once"
     );
-    let text = std::fs::read_to_string(&traj).unwrap();
     assert!(
         !text.to_lowercase().contains("nan"),
         "a NaN reached the state"
@@ -417,5 +432,36 @@ fn a_controller_started_by_hand_joins_is_swapped_to_and_tuned_live() {
     let s = finish(graph);
     assert_eq!(s["fell"], false, "{s}");
     assert!(s["refused_requests"].as_u64().unwrap() >= 3);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_hung_shadow_costs_lockstep_one_timeout_and_is_counted() {
+    let dir = scratch("hung-shadow");
+    let cfg = config(
+        &dir,
+        "c.toml",
+        "lockstep",
+        3.0,
+        "pid",
+        "lqr",
+        &format!("{PID}{LQR_FULL}{}", faulty_pid("stuck", "stall-after=500")),
+    );
+    let d = domain("hung-shadow");
+    let start = Instant::now();
+    let s = finish(launch(&["--config", &cfg, "--domain", &d]));
+    let took = start.elapsed();
+    assert_eq!(s["ticks"], 3000, "{s}");
+    assert_eq!(s["fell"], false, "{s}");
+    assert_eq!(
+        s["deadline_misses"], 0,
+        "the active controller was never late: {s}"
+    );
+    assert_eq!(
+        s["shadow_timeouts"], 1,
+        "one timeout, then the hung shadow is not waited for: {s}"
+    );
+    // One command_timeout_ms (1 s) for the hung shadow, not one per tick.
+    assert!(took < Duration::from_secs(30), "the run took {took:?}");
     let _ = std::fs::remove_dir_all(dir);
 }

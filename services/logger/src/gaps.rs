@@ -69,11 +69,14 @@ impl SeqTracker {
 mod tests {
     use super::*;
 
+    /// Counters after a sequence: (received, repeats, missing, gaps).
+    type Counts = (u64, u64, u64, u64);
+
     /// Each case: the sequence numbers received, what the last one means, and the counters
-    /// (received, repeats, missing, gaps) after all of them.
+    /// after all of them.
     #[test]
     fn sequences() {
-        let cases: &[(&[u64], Seen, (u64, u64, u64, u64))] = &[
+        let cases: &[(&[u64], Seen, Counts)] = &[
             (&[0], Seen::New, (1, 0, 0, 0)),
             (&[5], Seen::New, (1, 0, 0, 0)),
             (&[0, 1, 2, 3], Seen::New, (4, 0, 0, 0)),

@@ -107,6 +107,8 @@ struct Counters {
     requests: u64,
     refused_requests: u64,
     impostors: u64,
+    /// Lockstep: ticks a shadow controller did not answer within `command_timeout_ms`.
+    shadow_timeouts: u64,
 }
 
 /// Everything the loop decides with, apart from the ports.
@@ -129,10 +131,12 @@ struct Plant<'c> {
     last_miss_event: Option<u64>,
     last_reject_event: Option<u64>,
     fall_reported: bool,
-    /// A swap requested for a later tick: (controller, transition, tick).
     /// Swaps waiting for their tick (the config's `plant.swaps` and live `--at-tick`
     /// requests), in tick order.
     scheduled_swaps: Vec<(ControllerName, Transition, u64)>,
+    /// Lockstep: shadows that let `command_timeout_ms` pass on a tick, not waited for until
+    /// they catch up (a hung shadow costs one timeout, not one per tick).
+    lagging: Vec<ControllerName>,
 }
 
 impl<'c> Plant<'c> {
@@ -450,6 +454,95 @@ impl<'c> Plant<'c> {
         self.scheduled_swaps.insert(i, (to, transition, at));
     }
 
+    /// Lockstep: the configured shadow controllers, live and not lagging, that have not yet
+    /// answered tick `k`.
+    fn shadows_behind(&mut self, k: u64) -> Vec<ControllerName> {
+        let active = self.authority.active();
+        let roster = &self.roster;
+        self.lagging
+            .retain(|n| roster.get(n).is_some_and(|e| e.last_seq < k));
+        self.config
+            .controllers
+            .iter()
+            .map(|c| c.name)
+            .filter(|n| *n != active && !self.lagging.contains(n))
+            .filter(|n| {
+                self.roster
+                    .get(n)
+                    .is_some_and(|e| e.last_seq < k && process_exists(e.pid))
+            })
+            .collect()
+    }
+
+    /// Lockstep: after the active command of tick `k`, waits (until `deadline`) for every
+    /// configured shadow to answer `k` too, so that shadows see the run tick for tick and
+    /// a swap or a fail-over to one of them happens in the same state on every run.
+    fn await_shadows(
+        &mut self,
+        ports: &Ports,
+        waiter: &Waiter,
+        state: PlantState,
+        deadline: u64,
+    ) -> Result<(), IpcError> {
+        let k = state.seq;
+        let now = time::now_nanos();
+        let mut liveness_at = now + LIVENESS_CHECK_NANOS;
+        // A restarted shadow subscribed after state k was sent: it sees k only when re-sent.
+        let mut retransmit_at = now + RETRANSMIT_NANOS;
+        loop {
+            let poll = || {
+                while self.drain_commands(ports, k).is_some() {}
+                self.shadows_caught_up(k).then_some(())
+            };
+            let until = deadline.min(liveness_at).min(retransmit_at);
+            match waiter.wait(&ports.commands, until, poll) {
+                Wake::Ready(()) | Wake::Stop => return Ok(()),
+                Wake::Timeout => {
+                    let now = time::now_nanos();
+                    // `shadows_behind` probes the processes: a killed shadow is not waited for.
+                    let behind = self.shadows_behind(k);
+                    if behind.is_empty() {
+                        return Ok(());
+                    }
+                    if now >= deadline {
+                        self.counters.shadow_timeouts += behind.len() as u64;
+                        let names: Vec<&str> = behind.iter().map(|n| n.as_str()).collect();
+                        let text = format!(
+                            "lockstep: {} did not answer tick {k} within command_timeout_ms = {}; going on without waiting for it until it catches up",
+                            names.join(", "),
+                            self.config.plant.command_timeout_ms
+                        );
+                        eprintln!("plant: {text}");
+                        self.emit(ports, EventKind::DeadlineMiss, k, &text, |e| {
+                            e.controller = behind[0]
+                        });
+                        self.lagging.extend(behind);
+                        return Ok(());
+                    }
+                    if now >= liveness_at {
+                        liveness_at = now + LIVENESS_CHECK_NANOS;
+                    }
+                    if now >= retransmit_at {
+                        ports.states.send(state)?;
+                        retransmit_at = now + RETRANSMIT_NANOS;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Whether no configured, non-lagging shadow is behind tick `k` (without probing
+    /// processes: the cheap check the wait polls with).
+    fn shadows_caught_up(&self, k: u64) -> bool {
+        let active = self.authority.active();
+        self.config
+            .controllers
+            .iter()
+            .map(|c| c.name)
+            .filter(|n| *n != active && !self.lagging.contains(n))
+            .all(|n| self.roster.get(&n).is_none_or(|e| e.last_seq >= k))
+    }
+
     /// The configured controllers not (or no longer) in the roster.
     fn missing_controllers(&self) -> Vec<ControllerName> {
         self.config
@@ -511,6 +604,7 @@ impl<'c> Plant<'c> {
             "impostor_commands": self.counters.impostors,
             "starvation": self.starvation.stats(),
             "roster_full_commands": self.counters.roster_full,
+            "shadow_timeouts": self.counters.shadow_timeouts,
             "saturated_ticks": self.counters.saturated,
             "watchdog_events": self.authority.watchdog_events(),
             "last_swap": last_swap,
@@ -584,6 +678,7 @@ pub fn run(
         last_reject_event: None,
         fall_reported: false,
         scheduled_swaps: Vec::new(),
+        lagging: Vec::new(),
     };
     for swap in &config.plant.swaps {
         let at = (swap.at_s * config.run.rate_hz).round() as u64;
@@ -817,6 +912,10 @@ pub fn run(
             command
         };
         let received = time::now_nanos();
+        if mode == Mode::Lockstep && command.is_some() {
+            let deadline = received + config.plant.command_timeout_ms as u64 * 1_000_000;
+            plant.await_shadows(&ports, &waiter, state, deadline)?;
+        }
         if matches!(command, Some(Ok(_))) && !active.is_none() {
             // The active controller answered tick k, so its measurement came.
             let change = plant.starvation.on_measured(k);
@@ -939,6 +1038,7 @@ pub fn run(
         deadline_misses: plant.counters.misses,
         rejected_commands: plant.counters.rejected,
         impostor_commands: plant.counters.impostors,
+        shadow_timeouts: plant.counters.shadow_timeouts,
         starvation: plant.starvation.stats(),
         saturated_ticks: plant.counters.saturated,
         active_controller: plant.authority.active().as_str().into(),

@@ -87,6 +87,9 @@ pub struct PlantSummary {
     pub rejected_commands: u64,
     /// Of those, commands under the name of a controller whose live process is another.
     pub impostor_commands: u64,
+    /// Lockstep: ticks a shadow controller let `command_timeout_ms` pass (it is then not
+    /// waited for until it catches up); 0 in realtime, where shadows are never waited for.
+    pub shadow_timeouts: u64,
     /// Ticks without a measurement, and the safe command they got.
     pub starvation: crate::starvation::StarvationStats,
     /// Ticks whose applied torque hit the motor limit.
