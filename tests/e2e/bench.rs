@@ -10,7 +10,8 @@ use crate::common::*;
 fn quick_bench_reports_every_figure() {
     let out = run(
         &["bench", "--quick", "--json", "--rates", "1000,10000"],
-        Duration::from_secs(120),
+        // A hang guard: the quick bench takes about 40 s here, several times that when loaded.
+        Duration::from_secs(300),
     );
     assert!(
         out.status.success(),

@@ -11,7 +11,8 @@ use crate::common::*;
 use crate::robot::{one_per_row, rotations};
 use crate::rrd::Recording;
 
-const LIMIT: Duration = Duration::from_secs(120);
+/// A hang guard, not a speed target: a loaded 2-core machine runs these several times slower.
+const LIMIT: Duration = Duration::from_secs(300);
 
 fn compare(out: &Path, extra: &[&str]) {
     let mut args = vec!["compare", "--out", out.to_str().unwrap()];

@@ -40,8 +40,10 @@ fn sensor_pid(domain: &str) -> i32 {
     line.split_whitespace().nth(2).unwrap().parse().unwrap()
 }
 
-/// Collects events until one of `kind` arrives (at most `limit`); returns all of them.
-fn events_until(watch: &EventWatch, kind: EventKind, limit: Duration) -> Vec<Event> {
+/// Collects the events of tick `from` on until one of `kind` arrives (at most `limit`);
+/// returns all of them. Earlier ones are dropped: on a loaded machine a starvation of its
+/// own may be under way when a test starts watching.
+fn events_until(watch: &EventWatch, kind: EventKind, from: u64, limit: Duration) -> Vec<Event> {
     let start = Instant::now();
     let mut events = Vec::new();
     while !events.iter().any(|e: &Event| e.kind() == Some(kind)) {
@@ -56,8 +58,14 @@ fn events_until(watch: &EventWatch, kind: EventKind, limit: Duration) -> Vec<Eve
         );
         std::thread::sleep(Duration::from_millis(10));
         watch.poll(&mut events);
+        events.retain(|e| e.seq >= from);
     }
     events
+}
+
+/// The plant's current tick, asked in-process just before a fault is injected.
+fn tick_now(watch: &EventWatch) -> u64 {
+    watch.status()["ticks"].as_u64().expect("status has ticks")
 }
 
 fn find(events: &[Event], kind: EventKind) -> Event {
@@ -96,11 +104,19 @@ fn killed_sensor_noise_starves_the_plant_is_restarted_and_the_loop_resumes() {
     let lines = crate::logger::stderr_lines(&mut child);
     wait_ticks(&d, 1000);
     let watch = EventWatch::join(&d);
+    let pid = sensor_pid(&d);
+    let from = tick_now(&watch);
     // SAFETY: a process of our own test's graph.
-    unsafe { libc::kill(sensor_pid(&d), libc::SIGKILL) };
-    let events = events_until(&watch, EventKind::Fed, Duration::from_secs(10));
-    drop(watch);
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let mut events = events_until(&watch, EventKind::Starved, from, Duration::from_secs(10));
     let starved = find(&events, EventKind::Starved);
+    events.extend(events_until(
+        &watch,
+        EventKind::Fed,
+        starved.seq,
+        Duration::from_secs(10),
+    ));
+    drop(watch);
     let fed = find(&events, EventKind::Fed);
     assert!(starved.seq < fed.seq, "{} / {}", starved.text(), fed.text());
     assert!(
@@ -204,15 +220,22 @@ fn a_stopped_sensor_gets_hold_then_ramp_to_zero_torque_then_control_again() {
     // The stop lasts STOP whatever else this machine does (a longer one would let the robot
     // fall under the zero torque after the ramp, and prove nothing more).
     const STOP: Duration = Duration::from_millis(300);
+    let from = tick_now(&watch);
     let stopped = Instant::now();
     // SAFETY: a process of our own test's graph; it is continued below.
     unsafe { libc::kill(pid, libc::SIGSTOP) };
-    let mut events = events_until(&watch, EventKind::Starved, Duration::from_secs(5));
+    let mut events = events_until(&watch, EventKind::Starved, from, Duration::from_secs(5));
     let during = watch.status();
     std::thread::sleep(STOP.saturating_sub(stopped.elapsed()));
     // SAFETY: as above.
     unsafe { libc::kill(pid, libc::SIGCONT) };
-    events.extend(events_until(&watch, EventKind::Fed, Duration::from_secs(5)));
+    let b = find(&events, EventKind::Starved).seq;
+    events.extend(events_until(
+        &watch,
+        EventKind::Fed,
+        b,
+        Duration::from_secs(5),
+    ));
     drop(watch);
     assert!(
         during["starvation"]["starved_since_tick"].is_u64(),
@@ -476,4 +499,41 @@ fn launch_cleans_up_after_a_graph_killed_with_its_launcher() {
     assert_eq!(summary(&again)["ticks"], 1000);
     assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
     assert!(doctor(&d).contains("nothing left behind"));
+}
+
+#[test]
+fn a_launcher_whose_stderr_closes_finishes_its_run_and_leaves_no_process() {
+    let d = domain("epipe");
+    let mut child = balance(&[
+        "launch",
+        "--mode",
+        "realtime",
+        "--duration",
+        "2",
+        "--domain",
+        &d,
+        "--viewer",
+        "none",
+    ])
+    .spawn()
+    .unwrap();
+    // Whoever read the launcher's stderr (and its processes', which inherit it) went away.
+    drop(child.stderr.take());
+    let out = wait_with_watchdog(child, LIMIT);
+    assert!(
+        out.status.success(),
+        "the launcher ended with {}",
+        out.status
+    );
+    assert_eq!(summary(&out)["ticks"], 2000);
+    // No process of the domain outlives the launcher (orphans would be children of init).
+    let left: Vec<String> = std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+        .map(|c| String::from_utf8_lossy(&c).replace('\0', " "))
+        .filter(|c| c.contains(&d))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+    assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
 }

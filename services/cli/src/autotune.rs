@@ -295,7 +295,7 @@ pub fn autotune(args: AutotuneArgs) -> Result<ExitCode> {
     std::fs::create_dir_all(&runs_dir)?;
     let runs: Vec<Run> = run_all(&check, &runs_dir, 2);
     report::write_all(&check, &runs, &args.out)?;
-    eprintln!(
+    balance_ipc::note!(
         "balance autotune: {} Nelder–Mead iterations, {} candidates through the lockstep graph \
          ({} fell); wrote {}",
         iterations,

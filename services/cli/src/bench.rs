@@ -290,7 +290,7 @@ pub fn bench(args: BenchArgs) -> Result<ExitCode> {
     } else {
         (args.realtime_secs, args.lockstep_ticks)
     };
-    let progress = |what: &str| eprintln!("bench: {what}");
+    let progress = |what: &str| balance_ipc::note!("bench: {what}");
     let mut report = serde_json::Map::new();
     if args.logger_only {
         report.insert(

@@ -598,14 +598,14 @@ fn surface_fuzzy(args: &FuzzySurfaceArgs) -> Result<ExitCode> {
     let grid = usize::try_from(args.grid).context("--grid")?;
     let config = load_config(&args.config)?;
     let scales = if args.normalized {
-        eprintln!(
+        balance_ipc::note!(
             "balance: fuzzy surface, rules {}, {grid}×{grid}, normalised: e_n, de_n, u_n in [−1, 1]",
             rules.name()
         );
         None
     } else {
         let (e, de, u) = fuzzy_scales(rules, &config)?;
-        eprintln!(
+        balance_ipc::note!(
             "balance: fuzzy surface, rules {}, {grid}×{grid}: e [rad] = e_n / {e}, de [rad/s] \
              = de_n / {de}, u [N·m] = {u} · u_n",
             rules.name()

@@ -168,7 +168,7 @@ fn prepare_domain(domain: &Domain) -> Result<()> {
     let stale_dir = run_dir(domain).exists();
     if !cleaned.is_empty() || stale_dir {
         let _ = std::fs::remove_dir_all(run_dir(domain));
-        eprintln!(
+        balance_ipc::note!(
             "balance: domain {domain} held what killed processes left behind; removed {} dead node(s), {} file(s){}",
             cleaned.dead_nodes,
             cleaned.files.len(),
@@ -195,7 +195,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
     let logger_stats = run_dir.join("logger-stats.json");
     let _ = std::fs::remove_file(&logger_ready);
     let _ = std::fs::remove_file(&logger_stats);
-    eprintln!(
+    balance_ipc::note!(
         "balance: domain {domain} · {} · {} Hz · {} · active {}",
         config.run.mode,
         config.run.rate_hz,
@@ -260,7 +260,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
         return Err(e);
     }
     for p in &procs {
-        eprintln!(
+        balance_ipc::note!(
             "balance: started {} {} (pid {})",
             p.role,
             p.name,
@@ -309,16 +309,17 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
         }
         let count = restarts.entry(p.name.clone()).or_default();
         if *count >= MAX_RESTARTS {
-            eprintln!(
+            balance_ipc::note!(
                 "balance: {} {} failed {MAX_RESTARTS} times; not restarting it again",
-                p.role, p.name
+                p.role,
+                p.name
             );
             return None;
         }
         *count += 1;
         match spawn(p.role, p.name.clone(), extra) {
             Ok(new) => {
-                eprintln!(
+                balance_ipc::note!(
                     "balance: restarted {} {} (pid {}; restart {count} of {MAX_RESTARTS})",
                     p.role,
                     p.name,
@@ -326,7 +327,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
                 );
                 if let Some((stats, save)) = logger_files {
                     if let Some(path) = &save {
-                        eprintln!("balance: the recording goes on in {}", path.display());
+                        balance_ipc::note!("balance: the recording goes on in {}", path.display());
                     }
                     logger_stats = stats;
                     recordings.extend(save);
@@ -334,7 +335,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
                 Some(new)
             }
             Err(e) => {
-                eprintln!("balance: cannot restart {} {}: {e:#}", p.role, p.name);
+                balance_ipc::note!("balance: cannot restart {} {}: {e:#}", p.role, p.name);
                 None
             }
         }
@@ -342,7 +343,7 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
     let removed = clean::clean_domain(&domain)?.files;
     let leftovers = clean::leftover_files(&domain);
     if !leftovers.is_empty() {
-        eprintln!("balance: {} file(s) of domain {domain} could not be removed; run `balance clean --domain {domain}`", leftovers.len());
+        balance_ipc::note!("balance: {} file(s) of domain {domain} could not be removed; run `balance clean --domain {domain}`", leftovers.len());
     }
 
     let plant = procs.iter().find(|p| p.role == "plant");
@@ -385,11 +386,11 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
             };
             let error = format!("{how}; the run has no plant summary");
             if leftovers.is_empty() {
-                eprintln!(
+                balance_ipc::note!(
                     "balance: error: {error}; the domain is clean, so `balance launch --domain {domain}` starts the graph again"
                 );
             } else {
-                eprintln!("balance: error: {error}");
+                balance_ipc::note!("balance: error: {error}");
             }
             let mut s = serde_json::Map::new();
             s.insert("error".into(), json!(error));
@@ -407,7 +408,11 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
     }
     summary.insert("cleaned_files".into(), json!(removed.len()));
     let line = Value::Object(summary).to_string();
-    println!("{line}");
+    {
+        // Not println!: a closed stdout must not turn a finished run into a panic.
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), "{line}");
+    }
     if let Some(path) = &args.summary {
         std::fs::write(path, format!("{line}\n"))
             .with_context(|| format!("cannot write {}", path.display()))?;
@@ -433,7 +438,7 @@ pub(crate) fn supervise(procs: &mut Vec<Proc>, restart: &mut dyn FnMut(&Proc) ->
             if reap(p) {
                 let failed = p.status.filter(|s| !s.success());
                 if let Some(status) = failed {
-                    eprintln!(
+                    balance_ipc::note!(
                         "balance: {} {} (pid {}) {} after {:.1} s",
                         p.role,
                         p.name,
@@ -454,7 +459,9 @@ pub(crate) fn supervise(procs: &mut Vec<Proc>, restart: &mut dyn FnMut(&Proc) ->
         procs.extend(restarted);
         if plant_failed {
             plant_failed = false;
-            eprintln!("balance: without the plant the run is over; stopping the other processes");
+            balance_ipc::note!(
+                "balance: without the plant the run is over; stopping the other processes"
+            );
             for p in procs.iter_mut().filter(|p| p.status.is_none()) {
                 send_signal(p, libc::SIGTERM);
                 p.signalled = 1;
@@ -477,7 +484,7 @@ pub(crate) fn supervise(procs: &mut Vec<Proc>, restart: &mut dyn FnMut(&Proc) ->
                     send_signal(p, libc::SIGTERM);
                     p.signalled = 1;
                 } else if waited >= 2 * GRACE && p.signalled == 1 {
-                    eprintln!(
+                    balance_ipc::note!(
                         "balance: {} {} (pid {}) ignored SIGTERM; killing it",
                         p.role,
                         p.name,

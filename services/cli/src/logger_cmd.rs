@@ -118,13 +118,13 @@ pub(crate) fn wait_ready(logger: &mut Proc, ready: &Path) {
         }
         if reap(logger) {
             let status = logger.status.map(|s| s.to_string()).unwrap_or_default();
-            eprintln!(
+            balance_ipc::note!(
                 "balance: the logger exited ({status}) before it was ready; running without it"
             );
             return;
         }
         if start.elapsed() >= READY_TIMEOUT {
-            eprintln!(
+            balance_ipc::note!(
                 "balance: the logger is not ready after {READY_TIMEOUT:?}; starting the run anyway"
             );
             return;

@@ -11,7 +11,7 @@ fn main() -> ExitCode {
     match balance_cli::run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            balance_ipc::note!("error: {e:#}");
             ExitCode::FAILURE
         }
     }

@@ -20,3 +20,14 @@ pub use port::{
     domain_config, CallError, Client, Graph, IpcError, PendingRequest, Publisher, Server,
     Subscriber, Waiter, Wake,
 };
+
+/// `eprintln!` that never panics: a process of the graph must not die (and leave the rest
+/// of its graph orphaned) because whoever read its stderr went away — `balance launch 2>&1 |
+/// head`, or a test that stopped reading. A line that cannot be written is dropped.
+#[macro_export]
+macro_rules! note {
+    ($($arg:tt)*) => {{
+        use ::std::io::Write as _;
+        let _ = ::std::writeln!(::std::io::stderr(), $($arg)*);
+    }};
+}

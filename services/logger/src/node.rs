@@ -229,9 +229,11 @@ impl Logger {
         let reports = self.gap_reports.entry(stream.to_owned()).or_default();
         *reports += 1;
         if *reports <= GAP_REPORTS {
-            eprintln!("logger: {text}");
+            balance_ipc::note!("logger: {text}");
         } else if *reports == GAP_REPORTS + 1 {
-            eprintln!("logger: more gaps in {stream}; counting them without reporting each");
+            balance_ipc::note!(
+                "logger: more gaps in {stream}; counting them without reporting each"
+            );
         }
         let (tick, sim_nanos) = (to + 1, (to + 1).saturating_mul(self.tick_nanos));
         self.rec.text(Text {
@@ -452,7 +454,7 @@ pub fn run(
         .unwrap_or_else(|| (config.run.rate_hz / LIVE_RATE_HZ).ceil().max(1.0) as u32)
         .max(1);
     if let Some(url) = &sinks.web_url {
-        eprintln!("logger: web viewer at {url}");
+        balance_ipc::note!("logger: web viewer at {url}");
     }
     let rec = Recorder {
         paths: Vec::new(),
@@ -592,9 +594,10 @@ pub fn run(
         .flatten()
         .map(|s| s.dropped + s.failed)
         .sum();
-    eprintln!(
+    balance_ipc::note!(
         "logger: {summary}; {dropped} row(s) dropped by slow sinks; {:.0} samples/s, CPU {:.3}",
-        stats.samples_per_s, stats.cpu_share
+        stats.samples_per_s,
+        stats.cpu_share
     );
     if let Some(path) = &opts.stats_out {
         let json = serde_json::to_string(&stats).unwrap_or_default();

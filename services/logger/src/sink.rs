@@ -136,7 +136,7 @@ impl Writer {
             Ok(()) => {}
             Err(TrySendError::Full(_)) => {
                 if self.dropped == 0 {
-                    eprintln!(
+                    balance_ipc::note!(
                         "logger: the {} sink is behind; dropping its batches (counted) so the loop never waits",
                         self.name
                     );
@@ -169,7 +169,7 @@ fn write_loop(
         match batch.write(&rec, model) {
             Ok(()) => counts.written.fetch_add(rows, Ordering::Relaxed),
             Err(e) => {
-                eprintln!("logger: the {name} sink refused a batch of {rows} rows: {e}");
+                balance_ipc::note!("logger: the {name} sink refused a batch of {rows} rows: {e}");
                 counts.failed.fetch_add(rows, Ordering::Relaxed)
             }
         };
@@ -177,7 +177,9 @@ fn write_loop(
     match rec.flush_with_timeout(flush_timeout) {
         Ok(()) => counts.flushed.store(true, Ordering::Relaxed),
         Err(e) => {
-            eprintln!("logger: the {name} sink did not flush within {flush_timeout:?}: {e}");
+            balance_ipc::note!(
+                "logger: the {name} sink did not flush within {flush_timeout:?}: {e}"
+            );
             // Dropping the stream would wait for that sink without a limit (a viewer that never
             // answers); the process is about to exit, which ends the stream's threads anyway.
             std::mem::forget(rec);

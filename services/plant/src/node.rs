@@ -258,7 +258,7 @@ impl<'c> Plant<'c> {
                 )
             }
         };
-        eprintln!("plant: {text}");
+        balance_ipc::note!("plant: {text}");
         let active = self.authority.active();
         self.emit(ports, kind, k, &text, |e| {
             e.value = value;
@@ -512,7 +512,7 @@ impl<'c> Plant<'c> {
                             names.join(", "),
                             self.config.plant.command_timeout_ms
                         );
-                        eprintln!("plant: {text}");
+                        balance_ipc::note!("plant: {text}");
                         self.emit(ports, EventKind::DeadlineMiss, k, &text, |e| {
                             e.controller = behind[0]
                         });
@@ -882,7 +882,7 @@ pub fn run(
                                         .join(", "),
                                     config.plant.startup_timeout_ms
                                 );
-                                eprintln!("plant: {text}");
+                                balance_ipc::note!("plant: {text}");
                                 plant.emit(&ports, EventKind::Left, k, &text, |_| {});
                                 command = Some(c);
                             }
@@ -1009,7 +1009,7 @@ pub fn run(
         }
         if opts.progress && received - last_report >= 1_000_000_000 {
             last_report = received;
-            eprintln!(
+            balance_ipc::note!(
                 "plant: t = {:.1} s, tick {k}, pitch = {:+.4} rad, active {}, misses = {}, rejected = {}",
                 k as f64 * tick_secs,
                 plant.sim.state()[ix::PITCH],

@@ -295,7 +295,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
             &args.out.join("compare.rrd"),
         )?);
     }
-    eprintln!(
+    balance_ipc::note!(
         "balance compare: {} runs in {:.1} s ({} at once); wrote {}",
         runs.len(),
         ran.as_secs_f64(),
@@ -308,7 +308,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
     );
     if let (Some(readme), Some(section)) = (&args.readme, &args.section) {
         report::splice(readme, section, &plan, &runs, &args.out.join("pitch.png"))?;
-        eprintln!(
+        balance_ipc::note!(
             "balance compare: updated section {section} of {}",
             readme.display()
         );
@@ -321,7 +321,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
         .collect();
     if !failed.is_empty() {
         for r in runs.iter().filter(|r| r.outcome.is_err()) {
-            eprintln!(
+            balance_ipc::note!(
                 "balance compare: {}: {}",
                 r.contender.label,
                 r.outcome.as_ref().err().unwrap()
