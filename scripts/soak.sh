@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # Soak test (issue 8; not part of `cargo test`): the default graph in realtime at 1 kHz for
 # a long run, with a `balance swap` every 10 s and a `balance push` every 7 s, then a report
-# of deadline misses (against a raw iceoryx2 ring run for as long on the same machine), the
-# RSS growth of every process (VmRSS from /proc/<pid>/status after a warm-up and near the
-# end) and the files the domain left behind. Exits 1 if a target is missed:
+# of deadline misses (against a raw iceoryx2 ring run for as long on the same machine: half
+# of it before the graph and half after, in one-minute runs, so that a drift of the machine
+# over the session weighs on both alike), the RSS growth of every process (VmRSS from
+# /proc/<pid>/status after a warm-up and near the end) and the files the domain left behind.
+# Exits 1 if a target is missed:
 #   misses per tick <= the ring's, RSS growth <= 5 % for every process, zero leftovers.
 #
-#   scripts/soak.sh                  # 10 minutes, then the ring for 10 minutes
+#   scripts/soak.sh                  # 5 minutes of ring, 10 of graph, 5 of ring
 #   scripts/soak.sh --minutes 1      # a quick try
 #   scripts/soak.sh --seconds 90 --no-ring --no-logger
 #
@@ -26,7 +28,7 @@ while [ $# -gt 0 ]; do
     --seconds) seconds=$2; shift 2 ;;
     --no-ring) ring=0; shift ;;
     --no-logger) logger=0; shift ;;
-    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "soak: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -68,6 +70,31 @@ leftover_files() {
   find /dev/shm /tmp/iceoryx2 -name "balance_$1_*" 2>/dev/null | wc -l
 }
 
+# The raw ring, in runs of at most 60 s, for $1 seconds; appends each run's misses and round
+# trips ("misses trips") to $work/ring.blocks.
+ring_blocks() {
+  local left=$1 n
+  while [ "$left" -gt 0 ]; do
+    n=$(( left < 60 ? left : 60 ))
+    local count=$(( n * rate ))
+    "$balance" bench-ring --domain "$ring_domain" --index 1 --count "$count" --wait event &
+    local r1=$!
+    "$balance" bench-ring --domain "$ring_domain" --index 2 --count "$count" --wait event &
+    local r2=$!
+    "$balance" bench-ring --domain "$ring_domain" --index 0 --count "$count" --rate-hz "$rate" \
+      --wait event --out "$work/ring.json"
+    wait "$r1" "$r2"
+    echo "$(jq .deadline_misses "$work/ring.json") $count" >>"$work/ring.blocks"
+    "$balance" clean --domain "$ring_domain" >/dev/null
+    left=$(( left - n ))
+  done
+}
+ring_first=$(( seconds / 2 ))
+if [ "$ring" = 1 ]; then
+  echo "soak: the raw iceoryx2 ring (3 processes, event waits, as the graph's), first half: ${ring_first} s"
+  ring_blocks "$ring_first"
+fi
+
 echo "soak: ${seconds} s realtime at ${rate} Hz in domain $domain (swap every 10 s, push every 7 s)"
 sinks=(--viewer none)
 if [ "$logger" = 1 ]; then sinks=(--viewer none --save "$work/soak.rrd"); fi
@@ -86,6 +113,7 @@ t0=$(date +%s)
 swaps=(pid lqr fuzzy lqr)
 swap_ok=0; swap_failed=0; push_ok=0; push_failed=0
 next_swap=10; next_push=7; push_sign=1; n_swap=0
+next_minute=60; last_misses=0; last_ticks=0; : >"$work/graph.blocks"
 sampled_start=0; sampled_end=0
 declare -A role_of rss_start anon_start rss_end anon_end
 while kill -0 "$launcher" 2>/dev/null; do
@@ -102,6 +130,14 @@ while kill -0 "$launcher" 2>/dev/null; do
       read -r rss_end[$pid] anon_end[$pid] <<<"$(rss "$pid")"
     done
     sampled_end=1
+  fi
+  if [ "$elapsed" -ge "$next_minute" ]; then
+    if st=$("$balance" status --domain "$domain" --json 2>/dev/null); then
+      m=$(jq .deadline_misses <<<"$st"); t=$(jq .ticks <<<"$st")
+      echo "$(( m - last_misses )) $(( t - last_ticks ))" >>"$work/graph.blocks"
+      last_misses=$m; last_ticks=$t
+    fi
+    next_minute=$(( next_minute + 60 ))
   fi
   if [ "$elapsed" -ge "$next_swap" ] && [ "$elapsed" -lt $(( seconds - 5 )) ]; then
     to=${swaps[$(( n_swap % ${#swaps[@]} ))]}
@@ -126,18 +162,18 @@ graph_leftovers=$(leftover_files "$domain")
 
 ring_misses=""
 if [ "$ring" = 1 ]; then
-  echo "soak: the raw iceoryx2 ring (3 processes, event waits, as the graph's) for ${seconds} s"
-  count=$(( seconds * rate ))
-  "$balance" bench-ring --domain "$ring_domain" --index 1 --count "$count" --wait event &
-  r1=$!
-  "$balance" bench-ring --domain "$ring_domain" --index 2 --count "$count" --wait event &
-  r2=$!
-  "$balance" bench-ring --domain "$ring_domain" --index 0 --count "$count" --rate-hz "$rate" \
-    --wait event --out "$work/ring.json"
-  wait "$r1" "$r2"
-  ring_misses=$(jq .deadline_misses "$work/ring.json")
-  "$balance" clean --domain "$ring_domain" >/dev/null
+  echo "soak: the raw ring, second half: $(( seconds - ring_first )) s"
+  ring_blocks $(( seconds - ring_first ))
+  ring_misses=$(awk '{ m += $1 } END { print m }' "$work/ring.blocks")
+  count=$(awk '{ c += $2 } END { print c }' "$work/ring.blocks")
 fi
+# "min / median / max" of the per-tick miss rates [%] of the blocks in file $1.
+spread() {
+  awk '$2 > 0 { print 100 * $1 / $2 }' "$1" | sort -g | awk '{ v[NR] = $1 } END {
+    if (NR == 0) { print "n/a"; exit }
+    med = (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2
+    printf "%.3f / %.3f / %.3f %% over %d minute(s)", v[1], med, v[NR], NR }'
+}
 
 fail=0
 # Sets $v to PASS or FAIL (and $fail); not called in $(…), whose subshell would lose $fail.
@@ -161,6 +197,8 @@ if [ -n "$ring_misses" ]; then
   ok=$(awk -v g="$misses" -v t="$ticks" -v r="$ring_misses" -v c="$count" 'BEGIN { print (g / t <= r / c) ? 1 : 0 }')
   verdict "$ok"
   echo "                   raw ring $ring_misses of $count round trips ($(pct "$ring_misses" "$count") %)  -> $v (graph <= ring)"
+  echo "  per-minute miss rate min / median / max: graph $(spread "$work/graph.blocks")"
+  echo "                                           ring  $(spread "$work/ring.blocks") (before and after the graph)"
 else
   echo "                   (no ring run: compare with docs/PERFORMANCE.md, 1 kHz event waits)"
 fi

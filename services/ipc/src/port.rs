@@ -33,12 +33,20 @@ fn err(context: impl Into<String>) -> impl FnOnce(&dyn Debug) -> IpcError {
     }
 }
 
+/// See [`domain_config`].
+const SERVICE_CREATION_TIMEOUT: Duration = Duration::from_secs(15);
+
 /// The iceoryx2 configuration of a domain: its own file prefix, so that its shared memory,
 /// sockets and node records never mix with another domain's.
 pub fn domain_config(domain: &Domain) -> Result<iceoryx2::config::Config, IpcError> {
     let mut config = iceoryx2::config::Config::default();
     config.global.prefix = FileName::new(domain.file_prefix().as_bytes())
         .map_err(|e| err(format!("domain {domain} gives an invalid file prefix"))(&e))?;
+    // How long opening a service waits while another process is still creating it. The
+    // default second is too short when the graph starts on a loaded 2-core machine (seen with
+    // `spin` waits: a plant failed with `HangsInCreation` after 1.2 s while sensor-noise,
+    // descheduled, was half-way through creating `balance/command/ready`).
+    config.global.creation_timeout = SERVICE_CREATION_TIMEOUT;
     Ok(config)
 }
 
