@@ -38,6 +38,9 @@ fn allocations_of_run(ticks: u64) -> u64 {
     let mut config = balance_types::Config::default_config();
     config.run.mode = balance_types::config::Mode::Lockstep;
     config.run.duration_s = Some(ticks as f64 / config.run.rate_hz);
+    // The one controller this test runs; the plant waits for every configured one at start.
+    config.controllers.truncate(1);
+    config.plant.fallback_controller = None;
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     std::thread::scope(|s| {
         let (d, c) = (&domain, &config);

@@ -18,8 +18,10 @@
 //!
 //! Tick 0 waits up to `startup_timeout_ms` in both modes, while the other processes start,
 //! until every configured controller has answered it (past the timeout it starts with the
-//! active controller alone, and says who is missing); the realtime clock starts then. The last state of a run carries
-//! [`flags::FINAL`] so that every process downstream ends cleanly.
+//! active controller alone, and says who is missing); the realtime clock starts then. In
+//! lockstep every later tick also waits for the configured shadows (see `await_shadows`).
+//! The last state of a run carries [`flags::FINAL`] so that every process downstream ends
+//! cleanly.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -543,6 +545,14 @@ impl<'c> Plant<'c> {
             .all(|n| self.roster.get(&n).is_none_or(|e| e.last_seq >= k))
     }
 
+    /// Whether every configured controller is in the roster (allocation-free, for polling).
+    fn all_configured_joined(&self) -> bool {
+        self.config
+            .controllers
+            .iter()
+            .all(|c| self.roster.alive(&c.name))
+    }
+
     /// The configured controllers not (or no longer) in the roster.
     fn missing_controllers(&self) -> Vec<ControllerName> {
         self.config
@@ -856,7 +866,7 @@ pub fn run(
                         return c;
                     }
                     first = first.take().or(c);
-                    if first.is_some() && plant.missing_controllers().is_empty() {
+                    if first.is_some() && plant.all_configured_joined() {
                         first.take()
                     } else {
                         None
