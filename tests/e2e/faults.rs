@@ -537,3 +537,22 @@ fn a_launcher_whose_stderr_closes_finishes_its_run_and_leaves_no_process() {
     assert!(left.is_empty(), "{left:?}");
     assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
 }
+
+#[test]
+fn a_status_client_waiting_for_the_graph_does_not_block_its_launch() {
+    // A script that polls `balance status` until the graph is up may join the domain before
+    // the launcher looks at it; the launcher must not take it for a running graph.
+    let d = domain("early-client");
+    let domain = balance_types::Domain::new(&d).unwrap();
+    let client = balance_ipc::Graph::join(&domain, &format!("cli-{}", std::process::id())).unwrap();
+    let out = launch_again(&d);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(summary(&out)["ticks"], 1000);
+    drop(client);
+    let _ = run(&["clean", "--domain", &d], LIMIT);
+    assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
+}

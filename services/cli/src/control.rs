@@ -102,8 +102,14 @@ fn refusal(e: &anyhow::Error) -> Option<Refusal> {
     e.downcast_ref::<Refused>().and_then(|r| r.reason)
 }
 
+/// Node names of control-plane clients (`status`, `swap`, `push`, `tune`, …): `cli-<pid>`.
+pub(crate) const CLIENT_NODE_PREFIX: &str = "cli-";
+
 fn join(domain: &Domain) -> Result<Graph> {
-    Ok(Graph::join(domain, &format!("cli-{}", std::process::id()))?)
+    Ok(Graph::join(
+        domain,
+        &format!("{CLIENT_NODE_PREFIX}{}", std::process::id()),
+    )?)
 }
 
 pub fn swap(args: SwapArgs) -> Result<ExitCode> {

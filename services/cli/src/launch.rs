@@ -152,9 +152,11 @@ pub(crate) fn run_dir(domain: &Domain) -> PathBuf {
 
 /// Refuses a domain in use; removes what killed processes left in it.
 fn prepare_domain(domain: &Domain) -> Result<()> {
+    // A control-plane client (a script polling `balance status` until the graph is up) is
+    // not a graph: it may come first, and it must not make the launch fail.
     let live: Vec<String> = clean::list_nodes(domain)?
         .into_iter()
-        .filter(|n| n.alive)
+        .filter(|n| n.alive && !n.name.starts_with(crate::control::CLIENT_NODE_PREFIX))
         .map(|n| format!("{} (pid {})", n.name, n.pid))
         .collect();
     if !live.is_empty() {

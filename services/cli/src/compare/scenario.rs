@@ -131,6 +131,8 @@ impl Scenario {
         c.run.seed = self.seed;
         c.plant.initial = self.initial;
         c.plant.pushes = self.pushes.clone();
+        // One controller per run: a base config's swaps have nobody to swap to.
+        c.plant.swaps.clear();
         c.sensor = SensorConfig {
             wait: base.sensor.wait,
             cpu: base.sensor.cpu,
