@@ -167,6 +167,8 @@ if [ "$ring" = 1 ]; then
   ring_misses=$(awk '{ m += $1 } END { print m }' "$work/ring.blocks")
   count=$(awk '{ c += $2 } END { print c }' "$work/ring.blocks")
 fi
+# The per-tick miss rates [%] of the blocks in file $1, in order.
+rates() { awk '$2 > 0 { printf "%s%.3f", (n++ ? " " : ""), 100 * $1 / $2 }' "$1"; }
 # "min / median / max" of the per-tick miss rates [%] of the blocks in file $1.
 spread() {
   awk '$2 > 0 { print 100 * $1 / $2 }' "$1" | sort -g | awk '{ v[NR] = $1 } END {
@@ -199,6 +201,8 @@ if [ -n "$ring_misses" ]; then
   echo "                   raw ring $ring_misses of $count round trips ($(pct "$ring_misses" "$count") %)  -> $v (graph <= ring)"
   echo "  per-minute miss rate min / median / max: graph $(spread "$work/graph.blocks")"
   echo "                                           ring  $(spread "$work/ring.blocks") (before and after the graph)"
+  echo "  per-minute miss rates [%], in order: graph $(rates "$work/graph.blocks")"
+  echo "                                       ring  $(rates "$work/ring.blocks")"
 else
   echo "                   (no ring run: compare with docs/PERFORMANCE.md, 1 kHz event waits)"
 fi
