@@ -77,6 +77,14 @@ pub fn summary(out: &Output) -> Value {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("summary is not JSON ({e}): {line}"))
 }
 
+/// The entries of a launch summary's `processes` that ran as `role`, in start order.
+pub fn processes_of<'a>(summary: &'a Value, role: &str) -> Vec<&'a Value> {
+    summary["processes"]
+        .as_array()
+        .map(|ps| ps.iter().filter(|p| p["role"] == role).collect())
+        .unwrap_or_default()
+}
+
 /// Files of `domain` left under iceoryx2's roots.
 pub fn leftovers(domain: &str) -> Vec<String> {
     let prefix = format!("balance_{domain}_");

@@ -149,12 +149,7 @@ fn killed_sensor_noise_starves_the_plant_is_restarted_and_the_loop_resumes() {
     assert!(out.status.success(), "{}", stderr.join("\n"));
     let s = summary(&out);
     assert_eq!(s["ticks"], 5000, "the plant stopped ticking");
-    let sensors: Vec<&Value> = s["processes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|p| p["role"] == "sensor-noise")
-        .collect();
+    let sensors = processes_of(&s, "sensor-noise");
     assert_eq!(sensors.len(), 2, "killed and restarted: {sensors:?}");
     assert_eq!(sensors[0]["exit"]["signal"], 9);
     let st = &s["starvation"];

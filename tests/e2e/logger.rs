@@ -463,12 +463,11 @@ fn a_killed_logger_leaves_the_plant_ticking_and_its_successor_records_on() {
     );
     let s = summary(&out);
     assert_eq!(s["ticks"], 3000, "{s}");
-    let procs = s["processes"].as_array().unwrap();
-    let loggers: Vec<&serde_json::Value> = procs.iter().filter(|p| p["role"] == "logger").collect();
+    let loggers = processes_of(&s, "logger");
     assert_eq!(loggers.len(), 2, "killed and restarted: {loggers:?}");
     assert_eq!(loggers[0]["exit"]["signal"], libc::SIGKILL, "{s}");
     assert_eq!(loggers[1]["exit"]["code"], 0, "{s}");
-    let plant = procs.iter().find(|p| p["role"] == "plant").unwrap();
+    let plant = processes_of(&s, "plant")[0];
     assert_eq!(plant["exit"]["code"], 0, "{plant}");
     let seqs: Vec<i64> = trajectory(&traj).iter().map(|r| r.seq).collect();
     assert_eq!(

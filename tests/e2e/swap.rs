@@ -116,12 +116,7 @@ fn lockstep_swap_keeps_the_plant_and_bumpless_is_ten_times_smoother() {
             traj.to_str().unwrap(),
         ]);
         let s = finish(child);
-        let plants: Vec<&Value> = s["processes"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter(|p| p["role"] == "plant")
-            .collect();
+        let plants = processes_of(&s, "plant");
         assert_eq!(plants.len(), 1, "one plant process for the whole run: {s}");
         assert_eq!(plants[0]["exit"]["code"], 0, "{s}");
         assert_eq!(s["fell"], false, "{transition}: {s}");

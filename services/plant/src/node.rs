@@ -456,23 +456,23 @@ impl<'c> Plant<'c> {
         self.scheduled_swaps.insert(i, (to, transition, at));
     }
 
-    /// Lockstep: the configured shadow controllers, live and not lagging, that have not yet
-    /// answered tick `k`.
-    fn shadows_behind(&mut self, k: u64) -> Vec<ControllerName> {
+    /// Lockstep: the roster entries of the configured shadows, not lagging, that have not
+    /// yet answered tick `k` (shadows that never joined are not waited for).
+    fn behind(&self, k: u64) -> impl Iterator<Item = &crate::roster::Entry> {
         let active = self.authority.active();
-        let roster = &self.roster;
-        self.lagging
-            .retain(|n| roster.get(n).is_some_and(|e| e.last_seq < k));
         self.config
             .controllers
             .iter()
-            .map(|c| c.name)
-            .filter(|n| *n != active && !self.lagging.contains(n))
-            .filter(|n| {
-                self.roster
-                    .get(n)
-                    .is_some_and(|e| e.last_seq < k && process_exists(e.pid))
-            })
+            .filter(move |c| c.name != active && !self.lagging.contains(&c.name))
+            .filter_map(|c| self.roster.get(&c.name))
+            .filter(move |e| e.last_seq < k)
+    }
+
+    /// Lockstep: the shadows behind tick `k` whose process lives (probes each one).
+    fn shadows_behind(&self, k: u64) -> Vec<ControllerName> {
+        self.behind(k)
+            .filter(|e| process_exists(e.pid))
+            .map(|e| e.name)
             .collect()
     }
 
@@ -487,6 +487,12 @@ impl<'c> Plant<'c> {
         deadline: u64,
     ) -> Result<(), IpcError> {
         let k = state.seq;
+        // A lagging shadow that has caught up is waited for again.
+        if !self.lagging.is_empty() {
+            let roster = &self.roster;
+            self.lagging
+                .retain(|n| roster.get(n).is_some_and(|e| e.last_seq + 1 < k));
+        }
         let now = time::now_nanos();
         let mut liveness_at = now + LIVENESS_CHECK_NANOS;
         // A restarted shadow subscribed after state k was sent: it sees k only when re-sent.
@@ -536,13 +542,7 @@ impl<'c> Plant<'c> {
     /// Whether no configured, non-lagging shadow is behind tick `k` (without probing
     /// processes: the cheap check the wait polls with).
     fn shadows_caught_up(&self, k: u64) -> bool {
-        let active = self.authority.active();
-        self.config
-            .controllers
-            .iter()
-            .map(|c| c.name)
-            .filter(|n| *n != active && !self.lagging.contains(n))
-            .all(|n| self.roster.get(&n).is_none_or(|e| e.last_seq >= k))
+        self.behind(k).next().is_none()
     }
 
     /// Whether every configured controller is in the roster (allocation-free, for polling).
