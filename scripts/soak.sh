@@ -11,6 +11,10 @@
 #   scripts/soak.sh                  # 5 minutes of ring, 10 of graph, 5 of ring
 #   scripts/soak.sh --minutes 1      # a quick try
 #   scripts/soak.sh --seconds 90 --no-ring --no-logger
+#   scripts/soak.sh --loop-cpu 0     # the loop on CPU 0 (default: the last CPU; --no-pin: none)
+#
+# Placement (`run.loop_cpu`) is on by default when there are two CPUs or more, and the ring's
+# three processes then run on the loop's CPU too, so both sides get the same placement.
 #
 # Needs a release build (`cargo build --release`; BALANCE=/path/to/balance to use another
 # binary) and jq. On a shared machine run it alone: it measures timing.
@@ -22,13 +26,16 @@ seconds=600
 ring=1
 logger=1
 warmup=10
+loop_cpu=auto
 while [ $# -gt 0 ]; do
   case "$1" in
     --minutes) seconds=$(( $2 * 60 )); shift 2 ;;
     --seconds) seconds=$2; shift 2 ;;
     --no-ring) ring=0; shift ;;
     --no-logger) logger=0; shift ;;
-    -h|--help) sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --loop-cpu) loop_cpu=$2; shift 2 ;;
+    --no-pin) loop_cpu=none; shift ;;
+    -h|--help) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "soak: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -39,6 +46,22 @@ fi
 [ -x "$balance" ] || { echo "soak: no binary at $balance; run \`cargo build --release\` first" >&2; exit 2; }
 command -v jq >/dev/null || { echo "soak: needs jq (apt-get install jq)" >&2; exit 2; }
 
+if [ "$loop_cpu" = auto ]; then
+  # The last CPU this shell may use ("0,1" or "0-3" -> 1 or 3), if it may use two or more.
+  last=$(taskset -cp $$ 2>/dev/null | sed 's/.*: //' | tr ',' '\n' | tail -1 | sed 's/.*-//')
+  if [ "$(nproc)" -ge 2 ] && [ -n "$last" ]; then loop_cpu=$last; else loop_cpu=none; fi
+fi
+pin=(); ring_pin=(); graph_cpus=()
+if [ "$loop_cpu" != none ]; then
+  pin=(--loop-cpu "$loop_cpu"); ring_pin=(taskset -c "$loop_cpu")
+  # The launcher may use every CPU this script may: its children place themselves.
+  graph_cpus=(taskset -c "$(taskset -cp $$ | sed 's/.*: //')")
+  # This script and what it starts (the swap, push and status calls) keep off the loop's CPU,
+  # as the logger and the shadows do: the ring's CPU has nothing else either.
+  others=$(taskset -cp $$ | sed 's/.*: //' | tr ',' '\n' |
+    awk -F- -v l="$loop_cpu" '{ for (c = $1; c <= ($2 == "" ? $1 : $2); c++) if (c != l) printf "%s%d", (n++ ? "," : ""), c }')
+  taskset -a -p -c "$others" $$ >/dev/null
+fi
 rate=1000
 domain="soak-$$"
 ring_domain="soak-ring-$$"
@@ -77,11 +100,11 @@ ring_blocks() {
   while [ "$left" -gt 0 ]; do
     n=$(( left < 60 ? left : 60 ))
     local count=$(( n * rate ))
-    "$balance" bench-ring --domain "$ring_domain" --index 1 --count "$count" --wait event &
+    "${ring_pin[@]}" "$balance" bench-ring --domain "$ring_domain" --index 1 --count "$count" --wait event &
     local r1=$!
-    "$balance" bench-ring --domain "$ring_domain" --index 2 --count "$count" --wait event &
+    "${ring_pin[@]}" "$balance" bench-ring --domain "$ring_domain" --index 2 --count "$count" --wait event &
     local r2=$!
-    "$balance" bench-ring --domain "$ring_domain" --index 0 --count "$count" --rate-hz "$rate" \
+    "${ring_pin[@]}" "$balance" bench-ring --domain "$ring_domain" --index 0 --count "$count" --rate-hz "$rate" \
       --wait event --out "$work/ring.json"
     wait "$r1" "$r2"
     echo "$(jq .deadline_misses "$work/ring.json") $count" >>"$work/ring.blocks"
@@ -91,24 +114,24 @@ ring_blocks() {
 }
 ring_first=$(( seconds / 2 ))
 if [ "$ring" = 1 ]; then
-  echo "soak: the raw iceoryx2 ring (3 processes, event waits, as the graph's), first half: ${ring_first} s"
+  echo "soak: the raw iceoryx2 ring (3 processes, event waits, as the graph's; CPUs: ${loop_cpu/none/any}), first half: ${ring_first} s"
   ring_blocks "$ring_first"
 fi
 
 echo "soak: ${seconds} s realtime at ${rate} Hz in domain $domain (swap every 10 s, push every 7 s)"
 sinks=(--viewer none)
 if [ "$logger" = 1 ]; then sinks=(--viewer none --save "$work/soak.rrd"); fi
-"$balance" launch --mode realtime --rate-hz "$rate" --duration "$seconds" --domain "$domain" \
-  --quiet --summary "$work/summary.json" "${sinks[@]}" >"$work/stdout" 2>"$work/stderr" &
+"${graph_cpus[@]}" "$balance" launch --mode realtime --rate-hz "$rate" --duration "$seconds" --domain "$domain" \
+  --quiet --summary "$work/summary.json" "${sinks[@]}" "${pin[@]}" >"$work/stdout" 2>"$work/stderr" &
 launcher=$!
 
-start=$(date +%s)
+start=$SECONDS
 until "$balance" status --domain "$domain" --json >/dev/null 2>&1; do
   if ! kill -0 "$launcher" 2>/dev/null; then cat "$work/stderr" >&2; echo "soak: the graph did not start" >&2; exit 1; fi
-  if [ $(( $(date +%s) - start )) -gt 60 ]; then echo "soak: the graph did not start within 60 s" >&2; exit 1; fi
+  if [ $(( SECONDS - start )) -gt 60 ]; then echo "soak: the graph did not start within 60 s" >&2; exit 1; fi
   sleep 0.2
 done
-t0=$(date +%s)
+t0=$SECONDS
 
 swaps=(pid lqr fuzzy lqr)
 swap_ok=0; swap_failed=0; push_ok=0; push_failed=0
@@ -117,7 +140,7 @@ next_minute=60; last_misses=0; last_ticks=0; : >"$work/graph.blocks"
 sampled_start=0; sampled_end=0
 declare -A role_of rss_start anon_start rss_end anon_end
 while kill -0 "$launcher" 2>/dev/null; do
-  elapsed=$(( $(date +%s) - t0 ))
+  elapsed=$(( SECONDS - t0 ))
   if [ "$sampled_start" = 0 ] && [ "$elapsed" -ge "$warmup" ]; then
     while read -r pid role; do
       role_of[$pid]=$role
@@ -183,7 +206,7 @@ verdict() { if [ "$1" = 1 ]; then v=PASS; else v=FAIL; fail=1; fi; }
 pct() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.4f", (b > 0 ? 100 * a / b : 0) }'; }
 
 echo
-echo "soak report: ${seconds} s, realtime ${rate} Hz, default graph (lqr, pid, fuzzy$([ "$logger" = 1 ] && echo ", logger to .rrd"))"
+echo "soak report: ${seconds} s, realtime ${rate} Hz, default graph (lqr, pid, fuzzy$([ "$logger" = 1 ] && echo ", logger to .rrd")); loop CPU ${loop_cpu} (the ring's too)"
 if [ ! -s "$work/summary.json" ] || [ "$(jq -r '.error // empty' "$work/summary.json")" != "" ]; then
   echo "  the run failed (launcher exit status $launch_status):"
   tail -5 "$work/stderr" | sed 's/^/    /'

@@ -57,6 +57,7 @@ fn allocations_of_run(ticks: u64) -> u64 {
                 controller,
                 c.controller_wait(entry),
                 None,
+                None,
             )
             .unwrap();
         });

@@ -167,6 +167,14 @@ pub struct RunConfig {
     /// Needs CAP_IPC_LOCK or a large enough `ulimit -l`.
     #[serde(default)]
     pub lock_memory: bool,
+    /// Realtime placement: the plant, the sensor-noise process and the active controller run
+    /// on this CPU, the logger and the shadow controllers on `other_cpus` (absent: every
+    /// other CPU the launch may use); a controller moves when it is swapped in or out.
+    /// Absent: the OS places every process. A process's own `cpu` overrides it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loop_cpu: Option<usize>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub other_cpus: Vec<usize>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -497,6 +505,32 @@ impl Config {
         if let Some(d) = run.duration_s {
             positive("run.duration_s", d)?;
         }
+        match run.loop_cpu {
+            None if !run.other_cpus.is_empty() => {
+                return Err(ConfigError::Invalid(format!(
+                    "run.other_cpus = {:?} needs run.loop_cpu (the CPU of the loop); set it, or remove run.other_cpus",
+                    run.other_cpus
+                )));
+            }
+            Some(c) if run.other_cpus.contains(&c) => {
+                return Err(ConfigError::Invalid(format!(
+                    "run.other_cpus = {:?} contains run.loop_cpu = {c}: the loop's CPU is its own; remove {c} from run.other_cpus",
+                    run.other_cpus
+                )));
+            }
+            _ => {}
+        }
+        if let Some((i, c)) = run
+            .other_cpus
+            .iter()
+            .enumerate()
+            .find(|(i, c)| run.other_cpus[..*i].contains(c))
+        {
+            return Err(ConfigError::Invalid(format!(
+                "run.other_cpus = {:?} names CPU {c} twice (at {i}); list each CPU once",
+                run.other_cpus
+            )));
+        }
         self.model.validate().map_err(ConfigError::Invalid)?;
         let plant = &self.plant;
         if !(1..=1000).contains(&plant.substeps) {
@@ -755,6 +789,26 @@ mod tests {
                 "sensor.v_std_mps = inf",
             ),
             ("seed = 1", "seed = -1", "invalid value: integer `-1`"),
+            (
+                "seed = 1",
+                "seed = 1\nother_cpus = [0]",
+                "run.other_cpus = [0] needs run.loop_cpu",
+            ),
+            (
+                "seed = 1",
+                "seed = 1\nloop_cpu = 1\nother_cpus = [0, 1]",
+                "contains run.loop_cpu = 1",
+            ),
+            (
+                "seed = 1",
+                "seed = 1\nloop_cpu = 1\nother_cpus = [0, 0]",
+                "names CPU 0 twice",
+            ),
+            (
+                "seed = 1",
+                "seed = 1\nloop_cpu = -1",
+                "invalid value: integer `-1`",
+            ),
             ("seed = 1", "seed = 1.5", "invalid type: floating point"),
             (
                 "# duration_s = 10.0",

@@ -460,3 +460,161 @@ fn a_hung_shadow_costs_lockstep_one_timeout_and_is_counted() {
     assert!(took < Duration::from_secs(30), "the run took {took:?}");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// The CPUs every thread of `pid` may run on, as one list per thread (`Cpus_allowed_list`).
+fn thread_cpus(pid: u32) -> Vec<Vec<usize>> {
+    let mut lists = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .unwrap()
+        .flatten()
+    {
+        let status = std::fs::read_to_string(task.path().join("status")).unwrap_or_default();
+        let Some(line) = status
+            .lines()
+            .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+        else {
+            continue;
+        };
+        let mut cpus = Vec::new();
+        for part in line.trim().split(',') {
+            match part.split_once('-') {
+                Some((a, b)) => cpus.extend(a.parse::<usize>().unwrap()..=b.parse().unwrap()),
+                None => cpus.push(part.parse().unwrap()),
+            }
+        }
+        lists.push(cpus);
+    }
+    lists
+}
+
+/// The launcher's children by name: a controller's `--name`, else its role.
+fn children_by_name(launcher: u32) -> Vec<(String, u32)> {
+    children(launcher)
+        .into_iter()
+        .map(|(pid, role)| {
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let args: Vec<String> = cmdline
+                .split(|b| *b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            let name = args
+                .iter()
+                .position(|a| a == "--name")
+                .and_then(|i| args.get(i + 1).cloned())
+                .unwrap_or(role);
+            (name, pid)
+        })
+        .collect()
+}
+
+/// Waits until every thread of each named process may run exactly on `cpus`.
+fn wait_placed(launcher: u32, names: &[&str], cpus: &[usize], what: &str) {
+    let start = Instant::now();
+    loop {
+        let found = children_by_name(launcher);
+        let placed = names.iter().all(|name| {
+            found.iter().any(|(n, pid)| {
+                n == name && {
+                    let threads = thread_cpus(*pid);
+                    !threads.is_empty() && threads.iter().all(|t| t == cpus)
+                }
+            })
+        });
+        if placed {
+            return;
+        }
+        assert!(
+            start.elapsed() < LIMIT,
+            "{what}: {names:?} not on CPUs {cpus:?}: {:?}",
+            found
+                .iter()
+                .map(|(n, p)| (n.clone(), thread_cpus(*p)))
+                .collect::<Vec<_>>()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn the_loop_runs_on_its_cpu_and_a_swapped_in_controller_moves_to_it() {
+    let allowed = balance_ipc::time::allowed_cpus().unwrap();
+    let loop_cpu = *allowed.last().unwrap();
+    let dir = scratch("placement");
+    let cfg = config(
+        &dir,
+        "c.toml",
+        "realtime",
+        8.0,
+        "pid",
+        "lqr",
+        &format!("{PID}{LQR_FULL}"),
+    );
+    if allowed.len() < 2 {
+        // One CPU: nowhere to put the rest; refused before anything starts.
+        let out = run(
+            &[
+                "launch",
+                "--config",
+                &cfg,
+                "--loop-cpu",
+                &loop_cpu.to_string(),
+            ],
+            LIMIT,
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains("leaves no CPU"),
+            "{err}"
+        );
+        return;
+    }
+    // A CPU this process may not use is refused, naming the field, and starts nothing.
+    let out = run(&["launch", "--config", &cfg, "--loop-cpu", "4000"], LIMIT);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("run.loop_cpu = 4000"),
+        "{err}"
+    );
+    assert!(!err.contains("started"), "{err}");
+
+    let others: Vec<usize> = allowed.iter().copied().filter(|&c| c != loop_cpu).collect();
+    let d = domain("placement");
+    let rrd = dir.join("p.rrd").display().to_string();
+    let child = launch(&[
+        "--config",
+        &cfg,
+        "--domain",
+        &d,
+        "--loop-cpu",
+        &loop_cpu.to_string(),
+        "--save",
+        &rrd,
+    ]);
+    let launcher = child.id();
+    wait_status(&d, LIMIT, "the graph", |s| {
+        s["ticks"].as_u64().unwrap_or(0) > 200
+    });
+    let lp = [loop_cpu];
+    wait_placed(launcher, &["plant", "sensor-noise", "pid"], &lp, "the loop");
+    // The logger's threads (Rerun's among them) and the shadow stay off the loop's CPU.
+    wait_placed(launcher, &["logger", "lqr"], &others, "beside the loop");
+
+    let out = run(&["swap", "lqr", "--domain", &d], LIMIT);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    wait_placed(launcher, &["lqr"], &lp, "the swapped-in controller");
+    wait_placed(launcher, &["pid"], &others, "the swapped-out controller");
+    let st = status(&d).expect("status of the running graph");
+    let lqr = controller(&st, "lqr").expect("lqr in status");
+    assert_eq!(lqr["moves"], 1, "{lqr}");
+    assert_eq!(lqr["cpus"], serde_json::json!(lp), "{lqr}");
+
+    let s = finish(child);
+    assert_eq!(s["ticks"], 8000, "the plant stopped ticking");
+    assert_eq!(s["active_controller"], "lqr");
+    assert_eq!(s["fell"], false);
+    let _ = std::fs::remove_dir_all(dir);
+}

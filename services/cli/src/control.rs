@@ -223,6 +223,8 @@ pub fn status_value(domain: &Domain) -> Result<Value> {
                 Ok(p) => {
                     c["algo"] = p["algo"].clone();
                     c["params"] = p["params"].clone();
+                    c["cpus"] = p["cpus"].clone();
+                    c["moves"] = p["moves"].clone();
                 }
                 Err(e) => {
                     c["algo"] = Value::Null;

@@ -121,6 +121,10 @@ pub struct Overrides {
     /// Wait strategy of every process: event, hybrid or spin.
     #[arg(long)]
     pub wait: Option<WaitStrategy>,
+    /// Run the loop (plant, sensor-noise, the active controller) on this CPU and the logger
+    /// and shadow controllers on the others (`run.loop_cpu`).
+    #[arg(long)]
+    pub loop_cpu: Option<usize>,
 }
 
 impl Overrides {
@@ -170,6 +174,10 @@ impl Overrides {
                 c.wait = None;
             }
         }
+        if let Some(cpu) = self.loop_cpu {
+            config.run.loop_cpu = Some(cpu);
+            config.run.other_cpus.retain(|&c| c != cpu);
+        }
         config.validate().context("invalid option")?;
         check_controllers(&config)?;
         Ok(config)
@@ -211,7 +219,20 @@ pub fn check_controllers(config: &Config) -> Result<()> {
             );
         }
     }
+    placement(config)?;
     Ok(())
+}
+
+/// The realtime placement of `run.loop_cpu`, checked against the CPUs this process may use.
+pub fn placement(config: &Config) -> Result<Option<balance_ipc::time::Placement>> {
+    let Some(loop_cpu) = config.run.loop_cpu else {
+        return Ok(None);
+    };
+    let allowed = balance_ipc::time::allowed_cpus()
+        .context("cannot read this process's CPU affinity for run.loop_cpu")?;
+    balance_ipc::time::Placement::resolve(loop_cpu, &config.run.other_cpus, &allowed)
+        .map(Some)
+        .map_err(|e| anyhow::anyhow!(e))
 }
 
 /// Parses `key=value`.

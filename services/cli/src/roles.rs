@@ -5,8 +5,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{bail, Result};
+use balance_ipc::time::Placement;
 use balance_ipc::{clean, signal, time};
 use balance_types::config::ControllerConfig;
+use balance_types::Config;
 use balance_types::{ControllerName, Domain};
 use clap::Args;
 
@@ -60,31 +62,49 @@ pub struct ControllerArgs {
     pub overrides: Overrides,
 }
 
-/// Applies the process-level options of the config: memory locking and CPU pinning.
-fn process_options(lock_memory: bool, cpu: Option<usize>) -> Result<()> {
-    if lock_memory {
+/// Where a process runs: pinned to its own `cpu`, or placed by `run.loop_cpu` in the loop
+/// (plant, sensor-noise, the active controller) or beside it (logger, shadows).
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Place {
+    Loop,
+    Beside,
+}
+
+/// Applies the process-level options of the config: memory locking and CPU placement.
+/// Returns the placement a controller follows when it is swapped in or out (none if the
+/// process has its own `cpu` or `run.loop_cpu` is absent).
+pub(crate) fn process_options(
+    config: &Config,
+    own_cpu: Option<usize>,
+    place: Place,
+) -> Result<Option<Placement>> {
+    if config.run.lock_memory {
         time::lock_memory().map_err(|e| {
             anyhow::anyhow!("run.lock_memory = true but mlockall failed ({e}); raise `ulimit -l`, run with CAP_IPC_LOCK, or set it to false")
         })?;
     }
-    if let Some(cpu) = cpu {
-        let cpus = std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1);
-        time::pin_to_cpu(cpu).map_err(|e| {
+    if let Some(cpu) = own_cpu {
+        time::pin_process(&[cpu]).map_err(|e| {
             anyhow::anyhow!(
-                "cpu = {cpu} cannot be used ({e}); this machine has CPUs 0..{}",
-                cpus - 1
+                "cpu = {cpu} cannot be used ({e}); this process may use CPUs {:?}",
+                time::allowed_cpus().unwrap_or_default()
             )
         })?;
+        return Ok(None);
     }
-    Ok(())
+    let Some(placement) = crate::placement(config)? else {
+        return Ok(None);
+    };
+    placement
+        .place(matches!(place, Place::Loop))
+        .map_err(|e| anyhow::anyhow!("run.loop_cpu: cannot pin this process ({e})"))?;
+    Ok(Some(placement))
 }
 
 pub fn plant(args: PlantArgs) -> Result<ExitCode> {
     signal::install();
     let config = args.overrides.load()?;
-    process_options(config.run.lock_memory, config.plant.cpu)?;
+    process_options(&config, config.plant.cpu, Place::Loop)?;
     let opts = balance_plant::PlantOptions {
         trajectory: args.trajectory,
         summary: args.summary_out.clone(),
@@ -100,7 +120,7 @@ pub fn plant(args: PlantArgs) -> Result<ExitCode> {
 pub fn sensor(args: SensorArgs) -> Result<ExitCode> {
     signal::install();
     let config = args.overrides.load()?;
-    process_options(config.run.lock_memory, config.sensor.cpu)?;
+    process_options(&config, config.sensor.cpu, Place::Loop)?;
     let sensor = balance_sensor_noise::Sensor::new(config.sensor, config.run.seed);
     balance_sensor_noise::run(&args.domain, sensor, config.sensor_wait())?;
     Ok(ExitCode::SUCCESS)
@@ -143,9 +163,14 @@ pub fn controller(args: ControllerArgs) -> Result<ExitCode> {
         ),
         (None, None) => None,
     };
-    process_options(config.run.lock_memory, entry.cpu)?;
+    let active = config.plant.active_controller == entry.name;
+    let placement = process_options(
+        &config,
+        entry.cpu,
+        if active { Place::Loop } else { Place::Beside },
+    )?;
     let wait = config.controller_wait(&entry);
-    balance_controller::node::run(&args.domain, args.name, controller, wait, fault)?;
+    balance_controller::node::run(&args.domain, args.name, controller, wait, fault, placement)?;
     Ok(ExitCode::SUCCESS)
 }
 

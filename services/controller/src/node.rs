@@ -57,6 +57,8 @@ pub struct ControllerStats {
     pub rejected_measurements: u64,
     pub tunes: u64,
     pub refused_tunes: u64,
+    /// Moves between the loop's CPU and the others (`run.loop_cpu`) on a swap in or out.
+    pub moves: u64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -122,7 +124,8 @@ fn handle(
         Some(RequestKind::Params) => {
             let params: serde_json::Map<String, serde_json::Value> =
                 controller.params().iter().map(|(k, v)| (k.to_string(), value_json(v))).collect();
-            let reply = json!({ "name": name.as_str(), "algo": controller.algo(), "pid": std::process::id(), "params": params });
+            let cpus = time::allowed_cpus().unwrap_or_default();
+            let reply = json!({ "name": name.as_str(), "algo": controller.algo(), "pid": std::process::id(), "cpus": cpus, "moves": stats.moves, "params": params });
             ControlReply::ok(&reply.to_string())
         }
         Some(RequestKind::Tune) => {
@@ -165,6 +168,7 @@ pub fn run(
     mut controller: Box<dyn Controller>,
     wait: WaitConfig,
     fault: Option<Fault>,
+    mut placement: Option<time::Placement>,
 ) -> Result<ControllerStats, NodeError> {
     let graph = Graph::join(domain, &format!("controller-{}", name.as_str()))?;
     let measurements = graph
@@ -177,6 +181,10 @@ pub fn run(
     let pid = std::process::id();
     let mut stats = ControllerStats::default();
     let mut last: Option<Command> = None;
+    // In the loop now if the caller placed the process on the loop's CPUs.
+    let mut in_loop = placement
+        .as_ref()
+        .is_some_and(|p| time::allowed_cpus().is_ok_and(|cpus| cpus == p.loop_cpus));
     loop {
         while let Ok(Some(pending)) = control.poll() {
             let seq = last.map(|c| c.seq).unwrap_or(0);
@@ -211,6 +219,7 @@ pub fn run(
         if m.flags & flags::RESET != 0 {
             controller.reset();
         }
+        let active = m.active == name;
         let input = Input {
             x_m: m.x_m,
             v_mps: m.v_mps,
@@ -218,7 +227,7 @@ pub fn run(
             pitch_rate_radps: m.pitch_rate_radps,
             dt_secs: m.dt_secs(),
             applied_torque_nm: m.applied_torque_nm,
-            active: m.active == name,
+            active,
         };
         let mut torque_nm = controller.step(&input);
         stats.steps += 1;
@@ -242,6 +251,21 @@ pub fn run(
         };
         commands.send(command)?;
         last = Some(command);
+        // With `run.loop_cpu`, the active controller runs on the loop's CPU and a shadow
+        // beside it: move once the command of the tick that changed the role is out.
+        if let Some(p) = &placement {
+            if active != in_loop {
+                in_loop = active;
+                stats.moves += 1;
+                if let Err(e) = p.place(active) {
+                    balance_ipc::note!(
+                        "controller {name}: cannot move to CPUs {:?} ({e}); staying where it is from now on",
+                        if active { &p.loop_cpus } else { &p.other_cpus }
+                    );
+                    placement = None;
+                }
+            }
+        }
         if m.flags & flags::FINAL != 0 {
             break;
         }

@@ -70,20 +70,121 @@ pub fn lock_memory() -> std::io::Result<()> {
     }
 }
 
-/// Pins the calling thread to one CPU.
-pub fn pin_to_cpu(cpu: usize) -> std::io::Result<()> {
-    // SAFETY: cpu_set_t is plain data; CPU_SET writes within it for cpu < CPU_SETSIZE.
+/// The CPUs this process may run on (its affinity mask), in increasing order.
+pub fn allowed_cpus() -> std::io::Result<Vec<usize>> {
+    // SAFETY: cpu_set_t is plain data; sched_getaffinity writes at most its size, and
+    // CPU_ISSET reads within it for cpu < CPU_SETSIZE.
     unsafe {
-        if cpu >= libc::CPU_SETSIZE as usize {
-            return Err(std::io::Error::from_raw_os_error(libc::EINVAL));
-        }
         let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0 {
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok((0..libc::CPU_SETSIZE as usize)
+            .filter(|&cpu| libc::CPU_ISSET(cpu, &set))
+            .collect())
+    }
+}
+
+/// Pins every thread of this process to `cpus`; threads it starts later inherit the mask.
+pub fn pin_process(cpus: &[usize]) -> std::io::Result<()> {
+    // SAFETY: cpu_set_t is plain data; CPU_SET writes within it for cpu < CPU_SETSIZE.
+    let set = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for &cpu in cpus {
+            if cpu >= libc::CPU_SETSIZE as usize {
+                return Err(std::io::Error::from_raw_os_error(libc::EINVAL));
+            }
+            libc::CPU_SET(cpu, &mut set);
+        }
+        set
+    };
+    let set_of = |tid: libc::pid_t| {
+        // SAFETY: `set` lives across the call; the size passed is its own.
+        if unsafe { libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set) }
+            == 0
+        {
             Ok(())
         } else {
             Err(std::io::Error::last_os_error())
         }
+    };
+    // The calling thread first: if the process has no /proc, it is at least pinned.
+    set_of(0)?;
+    if let Ok(tasks) = std::fs::read_dir("/proc/self/task") {
+        for tid in tasks
+            .flatten()
+            .filter_map(|t| t.file_name().to_str()?.parse().ok())
+        {
+            // A thread that ended since the listing is no error.
+            match set_of(tid) {
+                Err(e) if e.raw_os_error() == Some(libc::ESRCH) => {}
+                other => other?,
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Where the realtime loop runs (`run.loop_cpu`): the plant, the sensor-noise process and
+/// the active controller on `loop_cpus`, the logger and the shadow controllers on
+/// `other_cpus`, so that a tick's three hand-offs stay on one CPU and nothing else competes
+/// for it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Placement {
+    pub loop_cpus: Vec<usize>,
+    pub other_cpus: Vec<usize>,
+}
+
+impl Placement {
+    /// Checks `run.loop_cpu` and `run.other_cpus` against the CPUs `allowed` to this process;
+    /// empty `other_cpus` means every allowed CPU but the loop's. The error names the field.
+    pub fn resolve(
+        loop_cpu: usize,
+        other_cpus: &[usize],
+        allowed: &[usize],
+    ) -> Result<Self, String> {
+        let list = |cpus: &[usize]| {
+            cpus.iter()
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        if !allowed.contains(&loop_cpu) {
+            return Err(format!(
+                "run.loop_cpu = {loop_cpu} is not a CPU this process may use (CPUs {}); pick one of them",
+                list(allowed)
+            ));
+        }
+        if let Some(bad) = other_cpus.iter().find(|c| !allowed.contains(c)) {
+            return Err(format!(
+                "run.other_cpus contains {bad}, not a CPU this process may use (CPUs {}); pick from them",
+                list(allowed)
+            ));
+        }
+        let other_cpus: Vec<usize> = if other_cpus.is_empty() {
+            allowed.iter().copied().filter(|&c| c != loop_cpu).collect()
+        } else {
+            other_cpus.to_vec()
+        };
+        if other_cpus.is_empty() {
+            return Err(format!(
+                "run.loop_cpu = {loop_cpu} leaves no CPU for the logger and the shadow controllers (this process may use CPUs {} only); remove run.loop_cpu",
+                list(allowed)
+            ));
+        }
+        Ok(Self {
+            loop_cpus: vec![loop_cpu],
+            other_cpus,
+        })
+    }
+
+    /// Pins this process to the loop's CPUs or to the others.
+    pub fn place(&self, in_loop: bool) -> std::io::Result<()> {
+        pin_process(if in_loop {
+            &self.loop_cpus
+        } else {
+            &self.other_cpus
+        })
     }
 }
 
@@ -99,5 +200,53 @@ mod tests {
             sleep_until(deadline, 20_000);
             assert!(now_nanos() >= deadline);
         }
+    }
+
+    #[test]
+    fn a_placement_is_the_loop_cpu_and_by_default_every_other_allowed_one() {
+        let p = Placement::resolve(1, &[], &[0, 1, 2]).unwrap();
+        assert_eq!((p.loop_cpus, p.other_cpus), (vec![1], vec![0, 2]));
+        let p = Placement::resolve(2, &[0], &[0, 1, 2]).unwrap();
+        assert_eq!((p.loop_cpus, p.other_cpus), (vec![2], vec![0]));
+    }
+
+    #[test]
+    fn a_placement_outside_the_allowed_cpus_is_refused_with_the_field_named() {
+        let e = Placement::resolve(4, &[], &[0, 1]).unwrap_err();
+        assert!(
+            e.contains("run.loop_cpu = 4") && e.contains("CPUs 0, 1"),
+            "{e}"
+        );
+        let e = Placement::resolve(1, &[3], &[0, 1]).unwrap_err();
+        assert!(e.contains("run.other_cpus contains 3"), "{e}");
+        let e = Placement::resolve(0, &[], &[0]).unwrap_err();
+        assert!(
+            e.contains("leaves no CPU") && e.contains("remove run.loop_cpu"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn pinning_the_process_moves_every_thread_and_can_be_undone() {
+        let allowed = allowed_cpus().unwrap();
+        assert!(!allowed.is_empty());
+        let (tx, rx) = std::sync::mpsc::channel::<()>();
+        let (back, seen) = std::sync::mpsc::channel();
+        let worker = std::thread::spawn(move || {
+            rx.recv().unwrap();
+            back.send(allowed_cpus().unwrap()).unwrap();
+        });
+        let last = *allowed.last().unwrap();
+        pin_process(&[last]).unwrap();
+        assert_eq!(allowed_cpus().unwrap(), vec![last]);
+        tx.send(()).unwrap();
+        assert_eq!(
+            seen.recv().unwrap(),
+            vec![last],
+            "a thread started before the pin moves too"
+        );
+        worker.join().unwrap();
+        pin_process(&allowed).unwrap();
+        assert_eq!(allowed_cpus().unwrap(), allowed);
     }
 }

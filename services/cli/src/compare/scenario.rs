@@ -133,6 +133,9 @@ impl Scenario {
         c.plant.pushes = self.pushes.clone();
         // One controller per run: a base config's swaps have nobody to swap to.
         c.plant.swaps.clear();
+        // Runs proceed in parallel: one loop CPU for all of them would serialise them.
+        c.run.loop_cpu = None;
+        c.run.other_cpus.clear();
         c.sensor = SensorConfig {
             wait: base.sensor.wait,
             cpu: base.sensor.cpu,
