@@ -222,6 +222,7 @@ fn a_stopped_sensor_gets_hold_then_ramp_to_zero_torque_then_control_again() {
     let mut events = events_until(&watch, EventKind::Starved, from, Duration::from_secs(5));
     let during = watch.status();
     std::thread::sleep(STOP.saturating_sub(stopped.elapsed()));
+    let resumed = tick_now(&watch);
     // SAFETY: as above.
     unsafe { libc::kill(pid, libc::SIGCONT) };
     let b = find(&events, EventKind::Starved).seq;
@@ -258,9 +259,15 @@ fn a_stopped_sensor_gets_hold_then_ramp_to_zero_torque_then_control_again() {
         find(&events, EventKind::Fed).seq,
     );
     let held = find(&events, EventKind::Starved).value;
+    // Starved over the whole stop, in the plant's own ticks: on a loaded machine the plant
+    // may run fewer than 300 in those 300 ms (it catches up afterwards, fed again).
     assert!(
-        f - b >= 250,
-        "starved from tick {b} to {f}, not for the 300 ms stop (less the {HOLD} ms hold)"
+        b <= from + HOLD + 20 && f >= resumed,
+        "starved from tick {b} to {f}; the sensor was stopped at tick {from} and continued at {resumed}"
+    );
+    assert!(
+        f - b > RAMP + 20,
+        "the stop ({from} to {resumed}) covers the {HOLD}-tick hold and the {RAMP}-tick ramp: {b} to {f}"
     );
     let rows = applied_torques(&traj);
     // Row j + 1 holds the torque applied over tick j.
