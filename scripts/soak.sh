@@ -12,6 +12,7 @@
 #   scripts/soak.sh --minutes 1      # a quick try
 #   scripts/soak.sh --seconds 90 --no-ring --no-logger
 #   scripts/soak.sh --loop-cpu 0     # the loop on CPU 0 (default: the last CPU; --no-pin: none)
+#   TMPDIR=/dev/shm scripts/soak.sh  # the recording in RAM (no disk write-back)
 #
 # Placement (`run.loop_cpu`) is on by default when there are two CPUs or more, and the ring's
 # three processes then run on the loop's CPU too, so both sides get the same placement.
@@ -35,7 +36,7 @@ while [ $# -gt 0 ]; do
     --no-logger) logger=0; shift ;;
     --loop-cpu) loop_cpu=$2; shift 2 ;;
     --no-pin) loop_cpu=none; shift ;;
-    -h|--help) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "soak: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -65,7 +66,7 @@ fi
 rate=1000
 domain="soak-$$"
 ring_domain="soak-ring-$$"
-work="$(mktemp -d /tmp/balance-soak-XXXXXX)"
+work="$(mktemp -d "${TMPDIR:-/tmp}/balance-soak-XXXXXX")"
 launcher=""
 cleanup() {
   if [ -n "$launcher" ] && kill -0 "$launcher" 2>/dev/null; then
