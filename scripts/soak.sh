@@ -36,7 +36,7 @@ while [ $# -gt 0 ]; do
     --no-logger) logger=0; shift ;;
     --loop-cpu) loop_cpu=$2; shift 2 ;;
     --no-pin) loop_cpu=none; shift ;;
-    -h|--help) sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "soak: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
