@@ -349,6 +349,18 @@ fn launch_again(domain: &str) -> std::process::Output {
     )
 }
 
+/// [`launch_again`], which must succeed and run its 1000 ticks.
+fn launches_again(domain: &str) -> std::process::Output {
+    let out = launch_again(domain);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(summary(&out)["ticks"], 1000);
+    out
+}
+
 #[test]
 fn a_killed_plant_is_reported_and_the_same_domain_launches_again() {
     let d = domain("kill-plant");
@@ -393,13 +405,7 @@ fn a_killed_plant_is_reported_and_the_same_domain_launches_again() {
     }
     assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
     // The same domain again, with no clean-up by hand.
-    let again = launch_again(&d);
-    assert!(
-        again.status.success(),
-        "{}",
-        String::from_utf8_lossy(&again.stderr)
-    );
-    assert_eq!(summary(&again)["ticks"], 1000);
+    launches_again(&d);
     assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
 }
 
@@ -489,16 +495,14 @@ fn launch_cleans_up_after_a_graph_killed_with_its_launcher() {
     let (child, _) = start_endless(&d);
     kill_whole_graph(child);
     assert!(!leftovers(&d).is_empty());
-    let again = launch_again(&d);
+    let again = launches_again(&d);
     let stderr = String::from_utf8_lossy(&again.stderr);
-    assert!(again.status.success(), "{stderr}");
     assert!(
         stderr.contains(&format!(
             "domain {d} held what killed processes left behind; removed 5 dead node(s)"
         )),
         "{stderr}"
     );
-    assert_eq!(summary(&again)["ticks"], 1000);
     assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));
     assert!(doctor(&d).contains("nothing left behind"));
 }
@@ -547,13 +551,7 @@ fn a_status_client_waiting_for_the_graph_does_not_block_its_launch() {
     let d = domain("early-client");
     let domain = balance_types::Domain::new(&d).unwrap();
     let client = balance_ipc::Graph::join(&domain, &format!("cli-{}", std::process::id())).unwrap();
-    let out = launch_again(&d);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert_eq!(summary(&out)["ticks"], 1000);
+    launches_again(&d);
     drop(client);
     let _ = run(&["clean", "--domain", &d], LIMIT);
     assert!(leftovers(&d).is_empty(), "{:?}", leftovers(&d));

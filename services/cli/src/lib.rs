@@ -176,7 +176,6 @@ impl Overrides {
         }
         if let Some(cpu) = self.loop_cpu {
             config.run.loop_cpu = Some(cpu);
-            config.run.other_cpus.retain(|&c| c != cpu);
         }
         config.validate().context("invalid option")?;
         check_controllers(&config)?;

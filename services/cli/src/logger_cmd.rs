@@ -62,11 +62,7 @@ pub fn logger(args: LoggerArgs) -> Result<ExitCode> {
     signal::install();
     let config = args.overrides.load()?;
     // Beside the loop with `run.loop_cpu`, before Rerun starts its threads (they inherit it).
-    if let Some(placement) = crate::placement(&config)? {
-        placement
-            .place(false)
-            .map_err(|e| anyhow::anyhow!("run.loop_cpu: cannot pin the logger ({e})"))?;
-    }
+    crate::roles::process_options(&config, None, crate::roles::Place::Beside)?;
     let opts = LoggerOptions {
         viewer: args.sinks.viewer,
         save: args.sinks.save,

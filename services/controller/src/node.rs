@@ -256,13 +256,14 @@ pub fn run(
         if let Some(p) = &placement {
             if active != in_loop {
                 in_loop = active;
-                stats.moves += 1;
                 if let Err(e) = p.place(active) {
                     balance_ipc::note!(
                         "controller {name}: cannot move to CPUs {:?} ({e}); staying where it is from now on",
                         if active { &p.loop_cpus } else { &p.other_cpus }
                     );
                     placement = None;
+                } else {
+                    stats.moves += 1;
                 }
             }
         }
