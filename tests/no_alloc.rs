@@ -72,16 +72,26 @@ fn allocations_of_run(ticks: u64) -> u64 {
 
 #[test]
 fn ticks_do_not_allocate() {
-    const EXTRA_TICKS: u64 = 40_000;
+    const EXTRA_TICKS: u64 = 200_000;
     const ICEORYX_PER_TICK: u64 = 3;
-    let short = allocations_of_run(1_000);
-    let long = allocations_of_run(1_000 + EXTRA_TICKS);
+    // Set-up and tear-down wait for peers, and how often they poll depends on the machine's
+    // load: one run's total varies by a few thousand (measured here: 139 000–144 000 for the
+    // short run, and CI once saw the short run low and the long one high, 7 000 apart). The
+    // fewest of three runs is the one with the least waiting, and the extra ticks are many
+    // enough that the slack below is a tenth of one allocation per tick.
+    let fewest = |ticks| (0..3).map(|_| allocations_of_run(ticks)).min().unwrap();
+    let short = fewest(1_000);
+    let long = fewest(1_000 + EXTRA_TICKS);
     let extra = long.saturating_sub(short);
-    // One more allocation per tick anywhere in our loops would add 40 000; set-up and
-    // tear-down vary between runs by about a thousand (measured: ±1 300).
-    let allowed = ICEORYX_PER_TICK * EXTRA_TICKS + 5_000;
+    let slack = EXTRA_TICKS / 10;
+    let allowed = ICEORYX_PER_TICK * EXTRA_TICKS + slack;
     assert!(
         extra <= allowed,
-        "{EXTRA_TICKS} extra ticks allocated {extra} times, more than iceoryx2's {ICEORYX_PER_TICK} per tick (short run: {short}, long: {long})"
+        "{EXTRA_TICKS} extra ticks allocated {extra} times, more than iceoryx2's {ICEORYX_PER_TICK} per tick and {slack} of set-up noise (short run: {short}, long: {long})"
+    );
+    // And the count is not vacuous: the three sends per tick are seen.
+    assert!(
+        extra >= ICEORYX_PER_TICK * EXTRA_TICKS - slack,
+        "{EXTRA_TICKS} extra ticks allocated only {extra} times: is the allocator counting? (short run: {short}, long: {long})"
     );
 }
