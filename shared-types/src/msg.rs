@@ -22,6 +22,10 @@ pub mod flags {
     pub const RESET: u32 = 1 << 2;
     /// An impulse was applied at the start of this tick.
     pub const PUSHED: u32 = 1 << 3;
+    /// The plant ticks against the wall clock (realtime mode): it waits for the active
+    /// controller alone, so a shadow controller may poll at its own pace instead of being
+    /// woken for every measurement.
+    pub const REALTIME: u32 = 1 << 4;
 }
 
 /// The plant's true state at the start of tick `seq` (published on `balance/state`).

@@ -7,7 +7,7 @@
 //! with the same command again without stepping the algorithm, so lost samples and late
 //! joiners never change a deterministic run.
 
-use balance_ipc::{time, Graph, IpcError, Publisher, Server, Waiter, Wake};
+use balance_ipc::{signal, time, Graph, IpcError, Publisher, Server, Waiter, Wake};
 use balance_types::config::{ParamValue, WaitConfig};
 use balance_types::control::{ControlReply, ControlRequest, Refusal, RequestKind};
 use balance_types::msg::flags;
@@ -18,6 +18,53 @@ use crate::{Controller, Input};
 
 /// How long a wait for a measurement lasts before the control plane is polled again.
 const CONTROL_POLL_NANOS: u64 = 20_000_000;
+
+/// How often a pacing shadow looks again when the measurement it expects is not there yet.
+const PACE_STEP_NANOS: u64 = 50_000;
+
+/// When a shadow controller of a realtime run looks for its next measurement.
+///
+/// Woken by sensor-noise for every measurement, each shadow would cost the loop's CPU a
+/// cross-CPU wake-up every tick (with `run.loop_cpu` the shadows run elsewhere), and on a VM a
+/// wake-up of another vCPU costs the waker 10–40 µs, right inside the tick. A shadow needs
+/// only to keep up, so it looks at the time the next measurement should land: the plant's
+/// ticks start at its clock's start plus `seq · tick` and the measurement follows by the
+/// pipeline's delay, so the earliest `seen − sim_time` observed estimates both (it rises by a
+/// thousandth of a tick per measurement, so that it follows a later start), and if the
+/// measurement is not there yet it looks again every [`PACE_STEP_NANOS`]. A shadow that has
+/// seen nothing for two ticks (the plant paused or gone) blocks on the wake-up again.
+#[derive(Debug, Default)]
+struct Pace {
+    /// Earliest `seen − sim_time_nanos` [ns], if pacing.
+    offset: Option<u64>,
+    /// When the next measurement is expected [ns, monotonic clock].
+    expected: u64,
+    tick_nanos: u64,
+}
+
+impl Pace {
+    /// When to look next, or `None` to block on the wake-up.
+    fn next_look(&self, now: u64) -> Option<u64> {
+        let pacing = self.offset.is_some() && now < self.expected + 2 * self.tick_nanos;
+        pacing.then_some(self.expected)
+    }
+
+    /// Measurement `m` was taken at `now`; `pacing` if its controller is a realtime shadow.
+    fn seen(&mut self, m: &Measurement, now: u64, pacing: bool) {
+        if !pacing {
+            self.offset = None;
+            return;
+        }
+        let observed = now.saturating_sub(m.sim_time_nanos);
+        let offset = match self.offset {
+            Some(o) => (o + m.tick_nanos / 1000).min(observed),
+            None => observed,
+        };
+        self.offset = Some(offset);
+        self.tick_nanos = m.tick_nanos;
+        self.expected = offset + m.sim_time_nanos + m.tick_nanos;
+    }
+}
 
 /// A fault to inject, for robustness tests of the plant and the watchdog.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -181,6 +228,7 @@ pub fn run(
     let pid = std::process::id();
     let mut stats = ControllerStats::default();
     let mut last: Option<Command> = None;
+    let mut pace = Pace::default();
     // In the loop now if the caller placed the process on the loop's CPUs.
     let mut in_loop = placement
         .as_ref()
@@ -198,17 +246,49 @@ pub fn run(
             );
             pending.reply(reply);
         }
-        let until = time::now_nanos() + CONTROL_POLL_NANOS;
-        let m = match waiter.wait(&measurements, until, || measurements.try_recv().transpose()) {
-            Wake::Ready(Ok(m)) => m,
-            Wake::Ready(Err(e)) => return Err(e.into()),
-            Wake::Timeout => continue,
-            Wake::Stop => break,
+        let now = time::now_nanos();
+        let m = match pace.next_look(now) {
+            // A shadow in a realtime run: look at the expected time, not when woken.
+            Some(at) => {
+                measurements.drain_wakeups();
+                match measurements.try_recv()? {
+                    Some(m) => m,
+                    None => {
+                        if signal::stop_requested() {
+                            break;
+                        }
+                        time::sleep_until(at.max(now + PACE_STEP_NANOS), 0);
+                        continue;
+                    }
+                }
+            }
+            None => {
+                let until = now + CONTROL_POLL_NANOS;
+                match waiter.wait(&measurements, until, || measurements.try_recv().transpose()) {
+                    Wake::Ready(Ok(m)) => m,
+                    Wake::Ready(Err(e)) => return Err(e.into()),
+                    Wake::Timeout => continue,
+                    Wake::Stop => break,
+                }
+            }
+        };
+        let active = m.active == name;
+        // The plant waits for the active controller's command alone in realtime: a shadow's
+        // is found when the plant next drains, and waking the plant for it would cost the
+        // loop's CPU a cross-CPU wake-up every tick.
+        let unannounced = !active && m.flags & flags::REALTIME != 0 && m.seq > 0;
+        pace.seen(&m, time::now_nanos(), unannounced);
+        let send = |c: Command| {
+            if unannounced {
+                commands.send_unannounced(c)
+            } else {
+                commands.send(c)
+            }
         };
         if let Some(prev) = last {
             if prev.seq == m.seq {
                 stats.repeats += 1;
-                commands.send(prev)?;
+                send(prev)?;
                 continue;
             }
         }
@@ -219,7 +299,6 @@ pub fn run(
         if m.flags & flags::RESET != 0 {
             controller.reset();
         }
-        let active = m.active == name;
         let input = Input {
             x_m: m.x_m,
             v_mps: m.v_mps,
@@ -249,7 +328,7 @@ pub fn run(
             pid,
             _reserved: 0,
         };
-        commands.send(command)?;
+        send(command)?;
         last = Some(command);
         // With `run.loop_cpu`, the active controller runs on the loop's CPU and a shadow
         // beside it: move once the command of the tick that changed the role is out.
@@ -299,6 +378,50 @@ mod tests {
             )
         );
         assert_eq!(changes[1].2, ParamValue::Number(0.2));
+    }
+
+    fn measurement(seq: u64, tick: u64) -> Measurement {
+        Measurement {
+            seq,
+            sim_time_nanos: seq * tick,
+            tick_nanos: tick,
+            pitch_rad: 0.0,
+            pitch_rate_radps: 0.0,
+            x_m: 0.0,
+            v_mps: 0.0,
+            applied_torque_nm: 0.0,
+            active: ControllerName::new("lqr").unwrap(),
+            flags: flags::REALTIME,
+            _reserved: 0,
+        }
+    }
+
+    #[test]
+    fn a_realtime_shadow_looks_when_its_measurement_lands() {
+        const TICK: u64 = 1_000_000;
+        let start = 5_000_000_000;
+        let lands = |k: u64| start + k * TICK + 30_000;
+        let mut pace = Pace::default();
+        assert_eq!(pace.next_look(start), None, "blocks until it has seen one");
+        // Tick 1 seen when it landed; tick 2 seen 400 µs late (the shadow was busy).
+        pace.seen(&measurement(1, TICK), lands(1), true);
+        assert_eq!(pace.next_look(lands(1)), Some(lands(2)));
+        pace.seen(&measurement(2, TICK), lands(2) + 400_000, true);
+        // A late look does not make it look late from then on.
+        assert_eq!(pace.next_look(lands(2)), Some(lands(3) + TICK / 1000));
+        // Seen early on from then on (each look finds it there), the estimate rises by a
+        // thousandth of a tick per tick until a look comes too early.
+        for k in 3..10 {
+            let at = pace.next_look(lands(k - 1) + 500_000).unwrap();
+            assert!(at >= lands(k) && at <= lands(k) + 10_000, "tick {k}: {at}");
+            pace.seen(&measurement(k, TICK), at, true);
+        }
+        // Nothing for two ticks: the plant paused or left; back to blocking.
+        assert!(pace.next_look(lands(10) + TICK).is_some());
+        assert_eq!(pace.next_look(lands(12) + 10_000), None);
+        // Active (or lockstep): never paced.
+        pace.seen(&measurement(13, TICK), lands(13), false);
+        assert_eq!(pace.next_look(lands(13)), None);
     }
 
     #[test]

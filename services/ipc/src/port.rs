@@ -214,6 +214,16 @@ pub struct Publisher<T: Debug + ZeroCopySend + Copy + 'static> {
 impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
     /// Publishes `value` (copied into a loaned shared-memory sample) and notifies.
     pub fn send(&self, value: T) -> Result<(), IpcError> {
+        self.send_unannounced(value)?;
+        self.notifier
+            .notify()
+            .map_err(|e| err("cannot notify")(&e))?;
+        Ok(())
+    }
+
+    /// Publishes `value` without waking anyone: for a sample no receiver waits for, which
+    /// the receiver finds when it next polls (a shadow controller's command in realtime).
+    pub fn send_unannounced(&self, value: T) -> Result<(), IpcError> {
         let sample = self
             .publisher
             .loan_uninit()
@@ -222,9 +232,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
             .write_payload(value)
             .send()
             .map_err(|e| err("cannot send a sample")(&e))?;
-        self.notifier
-            .notify()
-            .map_err(|e| err("cannot notify")(&e))?;
         Ok(())
     }
 }
@@ -246,8 +253,10 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
         }
     }
 
-    /// Discards pending wake-ups; see [`Waiter::wait`] for why this comes before a poll.
-    fn drain_wakeups(&self) {
+    /// Discards pending wake-ups; see [`Waiter::wait`] for why this comes before a poll. A
+    /// receiver that polls instead of waiting calls it before each poll, so that the
+    /// wake-ups it ignores do not pile up.
+    pub fn drain_wakeups(&self) {
         if let Some(listener) = &self.listener {
             let _ = listener.try_wait(|_| {});
         }

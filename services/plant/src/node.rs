@@ -772,6 +772,9 @@ pub fn run(
         if last {
             tick_flags |= flags::FINAL;
         }
+        if mode == Mode::Realtime {
+            tick_flags |= flags::REALTIME;
+        }
         let scheduled_ns = if last {
             0.0
         } else {
