@@ -596,8 +596,14 @@ fn the_loop_runs_on_its_cpu_and_a_swapped_in_controller_moves_to_it() {
     });
     let lp = [loop_cpu];
     wait_placed(launcher, &["plant", "sensor-noise", "pid"], &lp, "the loop");
-    // The logger's threads (Rerun's among them) and the shadow stay off the loop's CPU.
+    // The logger's threads (Rerun's among them) and the shadow stay off the loop's CPU, and
+    // so does the launcher.
     wait_placed(launcher, &["logger", "lqr"], &others, "beside the loop");
+    let threads = thread_cpus(launcher);
+    assert!(
+        !threads.is_empty() && threads.iter().all(|t| *t == others),
+        "the launcher is on CPUs {threads:?}, not {others:?}"
+    );
 
     let out = run(&["swap", "lqr", "--domain", &d], LIMIT);
     assert!(

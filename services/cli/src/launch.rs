@@ -209,9 +209,32 @@ pub fn launch(args: LaunchArgs) -> Result<ExitCode> {
         config.plant.active_controller
     );
 
+    // With `run.loop_cpu` the launcher, which wakes every few ms to supervise, keeps off the
+    // loop's CPU like the logger; its children start with the CPUs it had, and place
+    // themselves.
+    let children_cpus = match crate::placement(&config)? {
+        Some(placement) => {
+            let allowed = balance_ipc::time::allowed_cpus()
+                .context("cannot read this process's CPU affinity for run.loop_cpu")?;
+            let set = balance_ipc::time::cpu_set(&allowed)?;
+            placement
+                .place(false)
+                .context("run.loop_cpu: cannot move the launcher off the loop's CPU")?;
+            Some(set)
+        }
+        None => None,
+    };
     let exe = std::env::current_exe().context("cannot find the balance binary")?;
     let spawn = |role: &'static str, name: String, extra: Vec<String>| -> Result<Proc> {
         let mut cmd = std::process::Command::new(&exe);
+        if let Some(set) = children_cpus {
+            use std::os::unix::process::CommandExt as _;
+            // SAFETY: the closure makes one system call and allocates nothing, as code
+            // between fork and exec must.
+            unsafe {
+                cmd.pre_exec(move || balance_ipc::time::set_affinity(0, &set));
+            }
+        }
         cmd.arg(role)
             .arg("--domain")
             .arg(domain.as_str())

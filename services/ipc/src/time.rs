@@ -85,10 +85,10 @@ pub fn allowed_cpus() -> std::io::Result<Vec<usize>> {
     }
 }
 
-/// Pins every thread of this process to `cpus`; threads it starts later inherit the mask.
-pub fn pin_process(cpus: &[usize]) -> std::io::Result<()> {
+/// The affinity mask of `cpus`.
+pub fn cpu_set(cpus: &[usize]) -> std::io::Result<libc::cpu_set_t> {
     // SAFETY: cpu_set_t is plain data; CPU_SET writes within it for cpu < CPU_SETSIZE.
-    let set = unsafe {
+    unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         for &cpu in cpus {
             if cpu >= libc::CPU_SETSIZE as usize {
@@ -96,27 +96,33 @@ pub fn pin_process(cpus: &[usize]) -> std::io::Result<()> {
             }
             libc::CPU_SET(cpu, &mut set);
         }
-        set
-    };
-    let set_of = |tid: libc::pid_t| {
-        // SAFETY: `set` lives across the call; the size passed is its own.
-        if unsafe { libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set) }
-            == 0
-        {
-            Ok(())
-        } else {
-            Err(std::io::Error::last_os_error())
-        }
-    };
+        Ok(set)
+    }
+}
+
+/// Sets the affinity of thread `tid` (0: the calling one) to `set`. One system call and no
+/// allocation, so a forked child may call it before `exec`.
+pub fn set_affinity(tid: libc::pid_t, set: &libc::cpu_set_t) -> std::io::Result<()> {
+    // SAFETY: `set` lives across the call; the size passed is its own.
+    if unsafe { libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), set) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// Pins every thread of this process to `cpus`; threads it starts later inherit the mask.
+pub fn pin_process(cpus: &[usize]) -> std::io::Result<()> {
+    let set = cpu_set(cpus)?;
     // The calling thread first: if the process has no /proc, it is at least pinned.
-    set_of(0)?;
+    set_affinity(0, &set)?;
     if let Ok(tasks) = std::fs::read_dir("/proc/self/task") {
         for tid in tasks
             .flatten()
             .filter_map(|t| t.file_name().to_str()?.parse().ok())
         {
             // A thread that ended since the listing is no error.
-            match set_of(tid) {
+            match set_affinity(tid, &set) {
                 Err(e) if e.raw_os_error() == Some(libc::ESRCH) => {}
                 other => other?,
             }
