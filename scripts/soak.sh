@@ -76,6 +76,12 @@ cleanup() {
   rm -rf "$work"
 }
 trap cleanup EXIT
+# The script's own pauses start no process: every process started while the graph runs (even a
+# `sleep`) costs the loop misses on this VM, and the ring's half has none. `read -t` on a FIFO
+# that nobody writes is bash's own timed wait.
+mkfifo "$work/pause"
+exec {pause_fd}<>"$work/pause"
+pause() { read -r -t "$1" -u "$pause_fd" _ || true; }
 
 # VmRSS and RssAnon [kB] of a process, "gone gone" if it has exited.
 rss() {
@@ -130,7 +136,7 @@ start=$SECONDS
 until "$balance" status --domain "$domain" --json >/dev/null 2>&1; do
   if ! kill -0 "$launcher" 2>/dev/null; then cat "$work/stderr" >&2; echo "soak: the graph did not start" >&2; exit 1; fi
   if [ $(( SECONDS - start )) -gt 60 ]; then echo "soak: the graph did not start within 60 s" >&2; exit 1; fi
-  sleep 0.2
+  pause 0.2
 done
 t0=$SECONDS
 
@@ -175,7 +181,7 @@ while kill -0 "$launcher" 2>/dev/null; do
       push_ok=$(( push_ok + 1 )); else push_failed=$(( push_failed + 1 )); fi
     push_sign=$(( -push_sign )); next_push=$(( next_push + 7 ))
   fi
-  sleep 0.2
+  pause 0.2
 done
 set +e
 wait "$launcher"; launch_status=$?
